@@ -1,0 +1,6 @@
+import sys
+
+from gasgrain.cli.main import main
+
+
+sys.exit(main())
