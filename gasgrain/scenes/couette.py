@@ -1,0 +1,225 @@
+"""Solving the 1D microgravity Couette cell: the user-level entry points.
+
+- :func:`solve_couette` — structured damped Newton on the residual of
+  :mod:`couette_residual` (no gradients; returns the solver's record).
+- :func:`steady_state` — the converged unknowns as a differentiable function of
+  :class:`CouetteParams` (implicit differentiation, forward and reverse mode, vmap).
+- :func:`solve_scene` — scene in, :class:`CouetteResult` out (profile columns, summary with
+  balances, warnings and timing, or failure diagnostics); used by ``gasgrain solve``.
+- :func:`continuation` — warm-started sweep of one parameter with a progress bar.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import solver as _solver
+from ..progress import progress_bar
+from .couette_balances import balances
+from .couette_model import CouetteModel, CouetteParams, model_from_scene, params_from_scene
+from .couette_residual import initial_guess, make_residual, residual_parts, wall_speeds
+
+
+__all__ = ["CouetteResult", "continuation", "observables", "solve_couette", "solve_scene", "steady_state"]
+
+
+def _solver_kwargs(model: CouetteModel):
+    return dict(rtol=model.tol, atol=model.tol, max_steps=model.max_steps)
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled(model: CouetteModel):
+    fn = make_residual(model)
+
+    @jax.jit
+    def run(params, Y0, z0):
+        return _solver.solve_structured(fn, Y0, z0, params, **_solver_kwargs(model))
+
+    @jax.jit
+    def guess(params):
+        return initial_guess(model, params)
+
+    return fn, run, guess
+
+
+def solve_couette(model: CouetteModel, params: CouetteParams, Y0=None, z0=None):
+    """Damped Newton from the shear-state guess (or ``Y0, z0``); returns the solver record."""
+    fn, run, guess = _compiled(model)
+    if Y0 is None:
+        Y0, z0 = guess(params)
+    return run(params, Y0, z0)
+
+
+def steady_state(model: CouetteModel, params: CouetteParams, Y0=None, z0=None):
+    """Converged ``(Y, z)`` as a differentiable function of ``params`` (implicit function
+    theorem on the same structured factorisation; the Newton loop is never unrolled)."""
+    fn = make_residual(model)
+    if Y0 is None:
+        Y0, z0 = initial_guess(model, jax.lax.stop_gradient(params))
+    Y, z, _ = _solver.steady_state(fn, Y0, z0, params, **_solver_kwargs(model))
+    return Y, z
+
+
+def observables(model: CouetteModel, params: CouetteParams, Y, z) -> dict:
+    """Interior-cell profile columns (dimensionless, units of d and dU) as jnp arrays."""
+    parts = residual_parts(Y, z[0], params, model)
+    s = parts["state"]
+    cols = {
+        "r_over_d": jnp.asarray(model.grid.centres[1:-1]),
+        "nu": s.nu[1:-1],
+        "T_over_dU2": s.T[1:-1],
+        "sqrtT_over_dU": jnp.sqrt(s.T[1:-1]),
+        "us_over_dU": s.u[1:-1],
+    }
+    if model.effects.gas_momentum:
+        cols["ug_over_dU"] = s.ug[1:-1]
+    return cols
+
+
+@dataclasses.dataclass
+class CouetteResult:
+    converged: bool
+    profile: dict
+    summary: dict
+    failure: dict | None = None
+    fields: dict | None = None
+    Y: object = None
+    z: object = None
+
+
+def _validity_warnings(model, params, prof, wall) -> list[str]:
+    g = model.grid
+    out = []
+    if g.kind == "annulus":
+        ratio = g.gap / (0.5 * (g.r_inner + g.r_outer))
+        if ratio > 1.0 / 15.0:
+            out.append(
+                f"gap/mean radius = {ratio:.3g} > 1/15: secondary flows are not negligible (P1)"
+            )
+    nu = np.asarray(prof["nu"])
+    if model.effects.gas_dissipation and nu.max() > 0.45:
+        out.append(
+            f"nu reaches {nu.max():.3f}: Sangani's k1 fit turns negative above 0.471 and is"
+            " untested above ~0.45 (PHYSICS.md §4.1)"
+        )
+    if nu.max() > 0.6:
+        out.append(f"nu reaches {nu.max():.3f}, close to packing ({model.nu_max}): kinetic theory is stretched")
+    if model.effects.gas_dissipation and float(params.stokes) < 1.0:
+        out.append("St < 1: Sangani et al. (1996) assume St >~ 1 (PHYSICS.md §4.1)")
+    xi = np.abs(np.asarray(wall["v"]) / np.sqrt(np.asarray(wall["T_w"])))
+    if not model.effects.large_slip and xi.max() > 0.5:
+        out.append(
+            f"slip/sqrt(T) = {xi.max():.2f} at a wall with the small-slip wall model:"
+            " turn effects.large_slip on"
+        )
+    return out
+
+
+def _failure_report(model, params, sol, fn) -> dict:
+    Y, z = sol.Y, sol.z
+    F_loc, F_glob = fn(Y, z, params)
+    F = np.abs(np.asarray(F_loc))
+    F = np.where(np.isfinite(F), F, np.inf)
+    i, j = np.unravel_index(int(np.argmax(F)), F.shape)
+    r = model.grid.centres[i]
+    hist = [float(h) for h in np.asarray(sol.residual_history) if np.isfinite(h)]
+    suggestions = [
+        "raise numerics.max_steps",
+        "refine geometry.cells or cluster cells at the walls (geometry.stretch = 0.5)",
+        "continue from a nearby converged scene (e.g. larger flow.stokes or nu_mean closer to 0.3)",
+    ]
+    if not model.effects.large_slip:
+        suggestions.append("turn effects.large_slip on")
+    return dict(
+        residual_history=hist,
+        dominant_equation=model.equations[j],
+        dominant_cell=int(i),
+        dominant_location_r_over_d=float(r),
+        dominant_is_wall=bool(i in (0, model.grid.n + 1)),
+        global_constraint_residual=float(np.abs(np.asarray(F_glob)).max()),
+        result=str(_solver.result_message(sol.result)),
+        suggestions=suggestions,
+    )
+
+
+def solve_scene(scene, progress: bool = False) -> CouetteResult:
+    """Solve a 1D Couette scene; see :class:`CouetteResult` and the README for outputs."""
+    if getattr(scene.geometry, "dimensions", 1) != 1:
+        raise NotImplementedError("2D cells are not available yet: set geometry.dimensions = 1")
+    model = model_from_scene(scene)
+    params = params_from_scene(scene)
+    fn, run, guess = _compiled(model)
+    t0 = time.perf_counter()
+    Y0, z0 = guess(params)
+    compiled = run.lower(params, Y0, z0).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = compiled(params, Y0, z0)
+    jax.block_until_ready(sol.Y)
+    solve_s = time.perf_counter() - t0
+    converged = bool(sol.result == _solver.RESULTS_SUCCESS)
+    St = float(scene.flow.stokes)
+    summary = dict(
+        scene=getattr(scene, "name", "scene"),
+        converged=converged,
+        newton_iterations=int(sol.steps),
+        residual_norm=float(sol.residual_norm),
+        stokes=St if math.isfinite(St) else "inf",
+        stokes_definition="St = tau_s dU / W, W = distance between bump-centre planes",
+        gap_over_radius=(
+            model.grid.gap / (0.5 * (model.grid.r_inner + model.grid.r_outer))
+            if model.grid.kind == "annulus"
+            else 0.0
+        ),
+        cells=model.grid.n,
+        effects=dataclasses.asdict(model.effects),
+        timing=dict(compile_s=compile_s, solve_s=solve_s),
+    )
+    if not converged:
+        summary["warnings"] = []
+        return CouetteResult(
+            converged=False, profile={}, summary=summary,
+            failure=_failure_report(model, params, sol, fn),
+        )
+    prof = {k: np.asarray(v) for k, v in observables(model, params, sol.Y, sol.z).items()}
+    parts = residual_parts(sol.Y, sol.z[0], params, model)
+    wall = parts["wall"]
+    summary["warnings"] = _validity_warnings(model, params, prof, wall)
+    summary["balances"] = {k: float(v) for k, v in balances(sol.Y, sol.z, params, model).items()}
+    u_in, u_out = wall_speeds(params)
+    summary["wall_slip_over_dU"] = dict(inner=float(wall["v"][0]), outer=float(wall["v"][1]))
+    if model.effects.gas_momentum:
+        d = np.abs(prof["ug_over_dU"] - prof["us_over_dU"])
+        summary["max_gas_solid_slip_over_dU"] = float(d.max())
+    return CouetteResult(converged=True, profile=prof, summary=summary, Y=sol.Y, z=sol.z)
+
+
+def continuation(scene, key: str, values, progress: bool = True):
+    """Solve ``scene`` for each value of the dotted ``key`` (e.g. ``"flow.stokes"``),
+    warm-starting each Newton solve from the previous converged state. Returns a list of
+    :class:`CouetteResult` (one per value, in order)."""
+    from .spec import apply_overrides
+
+    results = []
+    Y = z = None
+    for v in progress_bar(list(values), desc=f"sweep {key}", disable=not progress):
+        sc = apply_overrides(scene, [f"{key}={v!r}" if isinstance(v, str) else f"{key}={float(v)!r}"])
+        model, params = model_from_scene(sc), params_from_scene(sc)
+        sol = solve_couette(model, params, Y, z) if Y is not None and Y.shape[1] == model.n_fields else solve_couette(model, params)
+        if not bool(sol.result == _solver.RESULTS_SUCCESS) and Y is not None:
+            sol = solve_couette(model, params)
+        ok = bool(sol.result == _solver.RESULTS_SUCCESS)
+        if ok:
+            Y, z = sol.Y, sol.z
+            prof = {k: np.asarray(v) for k, v in observables(model, params, sol.Y, sol.z).items()}
+        else:
+            prof = {}
+        results.append(CouetteResult(converged=ok, profile=prof, summary=dict(value=v, newton_iterations=int(sol.steps)), Y=sol.Y, z=sol.z))
+    return results

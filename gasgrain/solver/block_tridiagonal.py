@@ -1,0 +1,244 @@
+r"""Direct solves with block-tridiagonal and bordered block-tridiagonal matrices.
+
+Block LU (block Thomas algorithm)
+---------------------------------
+For :math:`A` with diagonal blocks :math:`D_i`, sub-diagonal :math:`L_i = A_{i+1,i}` and
+super-diagonal :math:`U_i = A_{i,i+1}` (storage of
+:class:`~gasgrain.solver.structured_jacobian.BorderedBlockTridiagonal`), the block LU
+factorisation :math:`A = \mathcal{L}\,\mathcal{U}` is
+
+.. math::
+
+    \hat D_0 = D_0,\qquad G_i = \hat D_i^{-1} U_i,\qquad
+    \hat D_{i+1} = D_{i+1} - L_i G_i,
+
+with :math:`\mathcal{L}` block lower-bidiagonal (diagonal :math:`\hat D_i`, sub-diagonal
+:math:`L_i`) and :math:`\mathcal{U}` unit block upper-bidiagonal (super-diagonal :math:`G_i`).
+Each :math:`\hat D_i` is factorised by dense LU with partial pivoting
+(``jax.scipy.linalg.lu_factor``). Cost :math:`O(n m^3)` to factorise and :math:`O(n m^2 r)`
+per solve with ``r`` right-hand sides; the sweeps are ``jax.lax.scan`` loops (Golub & Van Loan,
+*Matrix Computations*, 4th ed., §4.5.1). The transposed system
+:math:`A^T x = b` reuses the factors: :math:`\mathcal{U}^T w = b`, then
+:math:`\mathcal{L}^T x = w` (``lu_solve(..., trans=1)`` on each :math:`\hat D_i`).
+
+Pivoting is within the diagonal blocks only, not across blocks. That is stable for block
+diagonally dominant matrices and, in practice, for the well-conditioned Jacobians of
+discretised elliptic problems; a matrix whose leading block Schur complements are singular
+(e.g. a zero diagonal block coupled only to its neighbours) cannot be factorised this way.
+
+Bordered systems (Schur complement on the global unknowns)
+-----------------------------------------------------------
+For :math:`\begin{pmatrix} A & C\\ R & K\end{pmatrix}\begin{pmatrix}x\\ z\end{pmatrix}
+= \begin{pmatrix}b\\ g\end{pmatrix}`: :math:`X = A^{-1}C` (``k`` extra solves, done once at
+factorisation), :math:`S = K - R X` (a dense ``k x k`` Schur complement, LU-factorised),
+then :math:`z = S^{-1}(g - R A^{-1} b)` and :math:`x = A^{-1} b - X z`. The transpose uses
+:math:`S^T = K^T - C^T A^{-T} R^T` with the same factors of :math:`A` and :math:`S`.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+from jaxtyping import Array, Float, Int
+
+from .structured_jacobian import BorderedBlockTridiagonal
+
+
+__all__ = [
+    "BlockTridiagonalLU",
+    "BorderedLU",
+    "factor_block_tridiagonal",
+    "factor_bordered",
+    "solve_bordered",
+]
+
+
+def _pad_front(x):
+    return jnp.concatenate([jnp.zeros((1,) + x.shape[1:], x.dtype), x], axis=0)
+
+
+def _pad_back(x):
+    return jnp.concatenate([x, jnp.zeros((1,) + x.shape[1:], x.dtype)], axis=0)
+
+
+def _as_matrix_rhs(b, n, m):
+    b = jnp.asarray(b)
+    if b.shape[:2] != (n, m) or b.ndim not in (2, 3):
+        raise ValueError(f"right-hand side must have shape ({n}, {m}) or ({n}, {m}, r), got {b.shape}")
+    return (b[..., None], True) if b.ndim == 2 else (b, False)
+
+
+class BlockTridiagonalLU(eqx.Module):
+    r"""Block LU factors of a block-tridiagonal matrix (module docstring).
+
+    Attributes
+    ----------
+    lu, piv : Array, shapes (n, m, m) and (n, m)
+        LAPACK-style LU factors and pivots of each :math:`\hat D_i`.
+    G : Array, shape (n, m, m)
+        :math:`G_i = \hat D_i^{-1} U_i`, with :math:`G_{n-1} = 0`.
+    lower : Array, shape (n, m, m)
+        Sub-diagonal blocks :math:`L_i = A_{i+1,i}`, padded with :math:`L_{n-1} = 0`.
+    """
+
+    lu: Float[Array, "n m m"]
+    piv: Int[Array, "n m"]
+    G: Float[Array, "n m m"]
+    lower: Float[Array, "n m m"]
+
+    def solve(self, b: Float[Array, "n m *r"]) -> Float[Array, "n m *r"]:
+        """Solve ``A x = b`` for ``b`` of shape ``(n, m)`` or ``(n, m, r)``."""
+        n, m, _ = self.lu.shape
+        B, squeeze = _as_matrix_rhs(b, n, m)
+        B = B.astype(jnp.result_type(B.dtype, self.lu.dtype))
+
+        def fwd(y_prev, inp):
+            lu, piv, L_prev, b_i = inp
+            y = jsl.lu_solve((lu, piv), b_i - L_prev @ y_prev)
+            return y, y
+
+        lower_prev = _pad_front(self.lower[:-1])  # L_{i-1}, L_{-1} = 0
+        _, Yf = jax.lax.scan(fwd, jnp.zeros_like(B[0]), (self.lu, self.piv, lower_prev, B))
+
+        def bwd(x_next, inp):
+            G_i, y_i = inp
+            x = y_i - G_i @ x_next
+            return x, x
+
+        _, X = jax.lax.scan(bwd, jnp.zeros_like(B[0]), (self.G, Yf), reverse=True)
+        return X[..., 0] if squeeze else X
+
+    def solve_transpose(self, b: Float[Array, "n m *r"]) -> Float[Array, "n m *r"]:
+        """Solve ``A^T x = b`` with the same factors, ``b`` of shape ``(n, m)`` or ``(n, m, r)``."""
+        n, m, _ = self.lu.shape
+        B, squeeze = _as_matrix_rhs(b, n, m)
+        B = B.astype(jnp.result_type(B.dtype, self.lu.dtype))
+
+        def fwd(w_prev, inp):  # U^T w = b:  w_i = b_i - G_{i-1}^T w_{i-1}
+            G_prev, b_i = inp
+            w = b_i - G_prev.T @ w_prev
+            return w, w
+
+        G_prev = _pad_front(self.G[:-1])
+        _, W = jax.lax.scan(fwd, jnp.zeros_like(B[0]), (G_prev, B))
+
+        def bwd(x_next, inp):  # L^T x = w:  x_i = D_i^{-T} (w_i - L_i^T x_{i+1})
+            lu, piv, L_i, w_i = inp
+            x = jsl.lu_solve((lu, piv), w_i - L_i.T @ x_next, trans=1)
+            return x, x
+
+        _, X = jax.lax.scan(bwd, jnp.zeros_like(B[0]), (self.lu, self.piv, self.lower, W), reverse=True)
+        return X[..., 0] if squeeze else X
+
+
+def factor_block_tridiagonal(
+    lower: Float[Array, "n-1 m m"],
+    diag: Float[Array, "n m m"],
+    upper: Float[Array, "n-1 m m"],
+) -> BlockTridiagonalLU:
+    r"""Block LU factorisation of a block-tridiagonal matrix, :math:`O(n m^3)`.
+
+    Parameters
+    ----------
+    lower, diag, upper : Array
+        Shapes ``(n-1, m, m)``, ``(n, m, m)``, ``(n-1, m, m)``; ``lower[i] = A[i+1, i]``,
+        ``upper[i] = A[i, i+1]``.
+
+    Returns
+    -------
+    BlockTridiagonalLU
+        Factors; a singular :math:`\hat D_i` gives non-finite entries (no error is raised, so
+        that callers under ``jit`` can test ``jnp.isfinite``).
+    """
+    diag = jnp.asarray(diag)
+    dtype = jnp.result_type(lower, diag, upper)
+    diag = diag.astype(dtype)
+    lower = jnp.asarray(lower, dtype)
+    upper = jnp.asarray(upper, dtype)
+    if diag.shape[0] == 1:
+        lu, piv = jsl.lu_factor(diag[0])
+        return BlockTridiagonalLU(lu=lu[None], piv=piv[None], G=jnp.zeros_like(diag), lower=jnp.zeros_like(diag))
+
+    def step(G_prev, inp):
+        D_i, L_prev, U_i = inp
+        lu, piv = jsl.lu_factor(D_i - L_prev @ G_prev)
+        G_i = jsl.lu_solve((lu, piv), U_i)
+        return G_i, (lu, piv, G_i)
+
+    _, (lu, piv, G) = jax.lax.scan(
+        step, jnp.zeros_like(diag[0]), (diag, _pad_front(lower), _pad_back(upper))
+    )
+    return BlockTridiagonalLU(lu=lu, piv=piv, G=G, lower=_pad_back(lower))
+
+
+class BorderedLU(eqx.Module):
+    r"""Factors of a bordered block-tridiagonal matrix by the Schur complement (module docstring).
+
+    Attributes
+    ----------
+    tri : BlockTridiagonalLU
+        Factors of the block-tridiagonal part :math:`A`.
+    X : Array, shape (n, m, k)
+        :math:`A^{-1} C`.
+    S_lu, S_piv : Array, shapes (k, k), (k,)
+        LU factors of the Schur complement :math:`S = K - R A^{-1} C`.
+    col, row : Array
+        :math:`C` (n, m, k) and :math:`R` (k, n, m), kept for the transposed solve.
+    """
+
+    tri: BlockTridiagonalLU
+    X: Float[Array, "n m k"]
+    S_lu: Float[Array, "k k"]
+    S_piv: Int[Array, " k"]
+    col: Float[Array, "n m k"]
+    row: Float[Array, "k n m"]
+
+    def solve(self, b_loc: Float[Array, "n m"], b_glob: Float[Array, " k"]) -> tuple[Array, Array]:
+        """Solve ``J (x, z) = (b_loc, b_glob)``; returns ``(x, z)`` of shapes ``(n, m)``, ``(k,)``."""
+        y = self.tri.solve(b_loc)
+        if self.S_lu.shape[0] == 0:
+            return y, jnp.zeros((0,), y.dtype)
+        z = jsl.lu_solve((self.S_lu, self.S_piv), b_glob - jnp.einsum("kia,ia->k", self.row, y))
+        return y - jnp.einsum("iak,k->ia", self.X, z), z
+
+    def solve_transpose(
+        self, b_loc: Float[Array, "n m"], b_glob: Float[Array, " k"]
+    ) -> tuple[Array, Array]:
+        """Solve ``J^T (x, z) = (b_loc, b_glob)`` reusing the factors of ``A`` and ``S``."""
+        k = self.S_lu.shape[0]
+        if k == 0:
+            return self.tri.solve_transpose(b_loc), jnp.zeros((0,), self.S_lu.dtype)
+        rhs = jnp.concatenate([jnp.asarray(b_loc)[..., None], jnp.moveaxis(self.row, 0, -1)], axis=-1)
+        sol = self.tri.solve_transpose(rhs)  # [A^{-T} b, A^{-T} R^T]
+        y, W = sol[..., 0], sol[..., 1:]
+        z = jsl.lu_solve(
+            (self.S_lu, self.S_piv), b_glob - jnp.einsum("iak,ia->k", self.col, y), trans=1
+        )
+        return y - jnp.einsum("iak,k->ia", W, z), z
+
+
+def factor_bordered(jac: BorderedBlockTridiagonal) -> BorderedLU:
+    r"""Factorise a :class:`BorderedBlockTridiagonal` matrix.
+
+    Cost :math:`O(n m^3 + n m^2 k + k^3)`: one block LU of :math:`A`, ``k`` block solves for
+    :math:`A^{-1}C`, a dense LU of the ``k x k`` Schur complement.
+    """
+    tri = factor_block_tridiagonal(jac.lower, jac.diag, jac.upper)
+    n, m, k = jac.shape_nmk
+    if k == 0:
+        X = jnp.zeros((n, m, 0), tri.lu.dtype)
+        return BorderedLU(tri=tri, X=X, S_lu=jnp.zeros((0, 0), tri.lu.dtype),
+                          S_piv=jnp.zeros((0,), jnp.int32), col=jac.col, row=jac.row)
+    X = tri.solve(jac.col)
+    S = jac.corner - jnp.einsum("kia,ial->kl", jac.row, X)
+    S_lu, S_piv = jsl.lu_factor(S)
+    return BorderedLU(tri=tri, X=X, S_lu=S_lu, S_piv=S_piv, col=jac.col, row=jac.row)
+
+
+def solve_bordered(
+    jac: BorderedBlockTridiagonal, b_loc: Float[Array, "n m"], b_glob: Float[Array, " k"]
+) -> tuple[Array, Array]:
+    """Solve ``J (x, z) = (b_loc, b_glob)`` (factorise, then :meth:`BorderedLU.solve`)."""
+    return factor_bordered(jac).solve(b_loc, b_glob)

@@ -1,0 +1,239 @@
+r"""Exact, cheap assembly of bordered block-tridiagonal Jacobians.
+
+Conventions
+-----------
+A structured residual is a function ``fn(Y, z, args) -> (F_loc, F_glob)`` with
+
+* ``Y``: local unknowns, shape ``(n, m)``: ``n`` cells (ghost cells included), ``m`` fields;
+* ``z``: global unknowns, shape ``(k,)``;
+* ``F_loc``: local residuals, shape ``(n, m)``; ``F_loc[i]`` may depend on ``Y[i-1]``,
+  ``Y[i]``, ``Y[i+1]`` and on all of ``z`` only (a three-point stencil);
+* ``F_glob``: global residuals, shape ``(k,)``, which may depend on every cell.
+
+Stacking the unknowns as ``y = (Y.ravel(), z)`` the Jacobian is
+
+.. math::
+
+    J = \begin{pmatrix} A & C \\ R & K \end{pmatrix},\qquad
+    A_{ij} = \frac{\partial F^{loc}_i}{\partial Y_j}\ (=0 \text{ for } |i-j|>1),\quad
+    C = \frac{\partial F^{loc}}{\partial z},\quad
+    R = \frac{\partial F^{glob}}{\partial Y},\quad
+    K = \frac{\partial F^{glob}}{\partial z}.
+
+:class:`BorderedBlockTridiagonal` stores ``A`` by its three block diagonals with
+``diag[i] = A_{i,i}``, ``lower[i] = A_{i+1,i}``, ``upper[i] = A_{i,i+1}``, each block indexed
+``[field of the equation, field of the unknown]``; ``col = C`` with shape ``(n, m, k)``,
+``row = R`` with shape ``(k, n, m)`` and ``corner = K`` with shape ``(k, k)``.
+
+Assembly cost (:func:`structured_jacobian`): ``3 m`` coloured JVPs give the whole of ``A``
+(colour = cell index mod 3: the three cells of any stencil have distinct colours, so seeding
+every cell of one colour at once does not mix columns), ``k`` JVPs give ``C`` and ``K``, and
+``k`` VJPs give ``R``, i.e. ``O(3m + 2k)`` residual evaluations independently of ``n``
+(Curtis, Powell & Reid 1974 colouring). The stencil is *assumed*, not checked: a residual
+that couples cells further apart is assembled wrongly (the tests compare with ``jax.jacfwd``).
+A 2D solver with block lines uses the same colouring along lines.
+
+No physics here (STYLE §4.2: the solver knows only the residual).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+
+__all__ = [
+    "BorderedBlockTridiagonal",
+    "structured_jacobian",
+    "value_and_structured_jacobian",
+]
+
+
+class BorderedBlockTridiagonal(eqx.Module):
+    r"""A bordered block-tridiagonal matrix (see the module docstring for the layout).
+
+    Attributes
+    ----------
+    lower : Array, shape (n-1, m, m)
+        ``lower[i] = dF_loc[i+1] / dY[i]``.
+    diag : Array, shape (n, m, m)
+        ``diag[i] = dF_loc[i] / dY[i]``.
+    upper : Array, shape (n-1, m, m)
+        ``upper[i] = dF_loc[i] / dY[i+1]``.
+    col : Array, shape (n, m, k)
+        ``dF_loc / dz``.
+    row : Array, shape (k, n, m)
+        ``dF_glob / dY``.
+    corner : Array, shape (k, k)
+        ``dF_glob / dz``.
+    """
+
+    lower: Float[Array, "n-1 m m"]
+    diag: Float[Array, "n m m"]
+    upper: Float[Array, "n-1 m m"]
+    col: Float[Array, "n m k"]
+    row: Float[Array, "k n m"]
+    corner: Float[Array, "k k"]
+
+    @property
+    def shape_nmk(self) -> tuple[int, int, int]:
+        """Static sizes ``(n, m, k)``."""
+        n, m, _ = self.diag.shape
+        return n, m, self.corner.shape[0]
+
+    def tridiagonal_mv(self, V: Float[Array, "n m"]) -> Float[Array, "n m"]:
+        """Product ``A V`` of the block-tridiagonal part with ``V`` of shape ``(n, m)``."""
+        out = jnp.einsum("iab,ib->ia", self.diag, V)
+        out = out.at[:-1].add(jnp.einsum("iab,ib->ia", self.upper, V[1:]))
+        out = out.at[1:].add(jnp.einsum("iab,ib->ia", self.lower, V[:-1]))
+        return out
+
+    def mv(self, V: Float[Array, "n m"], w: Float[Array, " k"]) -> tuple[Array, Array]:
+        """Matrix-vector product ``J (V, w) = (A V + C w, R V + K w)``."""
+        loc = self.tridiagonal_mv(V) + jnp.einsum("iak,k->ia", self.col, w)
+        glob = jnp.einsum("kia,ia->k", self.row, V) + self.corner @ w
+        return loc, glob
+
+    def transpose_mv(self, V: Float[Array, "n m"], w: Float[Array, " k"]) -> tuple[Array, Array]:
+        """Product with the transpose, ``J^T (V, w) = (A^T V + R^T w, C^T V + K^T w)``."""
+        loc = jnp.einsum("iba,ib->ia", self.diag, V)
+        # (A^T V)_j = sum_i A_ij^T V_i:  A_{j-1,j} = upper[j-1], A_{j+1,j} = lower[j].
+        loc = loc.at[1:].add(jnp.einsum("iba,ib->ia", self.upper, V[:-1]))
+        loc = loc.at[:-1].add(jnp.einsum("iba,ib->ia", self.lower, V[1:]))
+        loc = loc + jnp.einsum("kia,k->ia", self.row, w)
+        glob = jnp.einsum("iak,ia->k", self.col, V) + self.corner.T @ w
+        return loc, glob
+
+    def transpose(self) -> BorderedBlockTridiagonal:
+        """The transposed matrix, in the same storage."""
+        return BorderedBlockTridiagonal(
+            lower=jnp.swapaxes(self.upper, -1, -2),
+            diag=jnp.swapaxes(self.diag, -1, -2),
+            upper=jnp.swapaxes(self.lower, -1, -2),
+            col=jnp.transpose(self.row, (1, 2, 0)),
+            row=jnp.transpose(self.col, (2, 0, 1)),
+            corner=self.corner.T,
+        )
+
+    def add_to_diagonal(self, shift: Float[Array, "..."]) -> BorderedBlockTridiagonal:
+        """Return ``A + diag(shift)`` (local part only; ``shift`` broadcasts to ``(n, m)``).
+
+        Used by pseudo-transient continuation (``A + I/dt``).
+        """
+        n, m, _ = self.shape_nmk
+        s = jnp.broadcast_to(jnp.asarray(shift, self.diag.dtype), (n, m))
+        eye = jnp.eye(m, dtype=self.diag.dtype)
+        return eqx.tree_at(lambda j: j.diag, self, self.diag + s[:, :, None] * eye[None])
+
+    def to_dense(self) -> Float[Array, "nm+k nm+k"]:
+        """Dense ``(n m + k, n m + k)`` matrix, unknowns ordered ``(Y.ravel(), z)`` (tests only)."""
+        n, m, k = self.shape_nmk
+        A = jnp.zeros((n, m, n, m), self.diag.dtype)
+        i = jnp.arange(n)
+        A = A.at[i, :, i, :].set(self.diag)
+        if n > 1:
+            A = A.at[i[1:], :, i[:-1], :].set(self.lower)
+            A = A.at[i[:-1], :, i[1:], :].set(self.upper)
+        top = jnp.concatenate([A.reshape(n * m, n * m), self.col.reshape(n * m, k)], axis=1)
+        bottom = jnp.concatenate([self.row.reshape(k, n * m), self.corner], axis=1)
+        return jnp.concatenate([top, bottom], axis=0)
+
+
+def value_and_structured_jacobian(
+    fn: Callable[[Array, Array, Any], tuple[Array, Array]],
+    Y: Float[Array, "n m"],
+    z: Float[Array, " k"],
+    args: Any = None,
+) -> tuple[tuple[Array, Array], BorderedBlockTridiagonal]:
+    r"""Residual and its exact bordered block-tridiagonal Jacobian at ``(Y, z)``.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(Y, z, args) -> (F_loc, F_glob)`` with a three-point stencil in ``Y`` (module
+        docstring).
+    Y : Array, shape (n, m)
+        Local unknowns.
+    z : Array, shape (k,)
+        Global unknowns.
+    args : pytree
+        Passed through to ``fn``.
+
+    Returns
+    -------
+    (F_loc, F_glob) : tuple of Array
+        The residual at ``(Y, z)``.
+    jac : BorderedBlockTridiagonal
+        Its Jacobian, exact to round-off.
+
+    Notes
+    -----
+    Uses ``3 m + k`` forward-mode products (one linearisation, vmapped) and ``k`` reverse-mode
+    products. With seeds :math:`S_{c,b}` = unit vector in field ``b`` on every cell
+    :math:`j \equiv c \pmod 3`, the product :math:`(A S_{c,b})_i` equals column ``b`` of block
+    :math:`A_{i,j}` for the unique :math:`j \in \{i-1,i,i+1\}` with :math:`j \equiv c`.
+    """
+    Y = jnp.asarray(Y)
+    z = jnp.asarray(z)
+    n, m = Y.shape
+    (k,) = z.shape
+    dtype = jnp.result_type(Y.dtype, z.dtype)
+
+    def f(Yz):
+        return fn(Yz[0], Yz[1], args)
+
+    (F_loc, F_glob), lin = jax.linearize(f, (Y, z))
+
+    # --- 3m coloured seeds for the tridiagonal part, then k seeds for the z-columns.
+    cells = jnp.arange(n)
+    colour_mask = (cells[None, :] % 3 == jnp.arange(3)[:, None]).astype(dtype)  # (3, n)
+    eye_m = jnp.eye(m, dtype=dtype)
+    seeds_Y = colour_mask[:, None, :, None] * eye_m[None, :, None, :]  # (3, m, n, m)
+    seeds_Y = seeds_Y.reshape(3 * m, n, m)
+    out_loc_Y, _ = jax.vmap(lambda s: lin((s, jnp.zeros((k,), dtype))))(seeds_Y)
+    out_loc_Y = out_loc_Y.reshape(3, m, n, m)  # [colour, seed field b, cell i, eq field a]
+
+    def gather(i_eq, j_unk):
+        # block [a, b] = d F[i_eq, a] / d Y[j_unk, b]
+        blk = out_loc_Y[j_unk % 3, :, i_eq, :]  # (..., b, a)
+        return jnp.swapaxes(blk, -1, -2)
+
+    diag = gather(cells, cells)
+    lower = gather(cells[1:], cells[:-1])
+    upper = gather(cells[:-1], cells[1:])
+
+    if k == 0:  # no global unknowns: a plain block-tridiagonal system
+        col = jnp.zeros((n, m, 0), dtype)
+        row = jnp.zeros((0, n, m), dtype)
+        corner = jnp.zeros((0, 0), dtype)
+    else:
+        eye_k = jnp.eye(k, dtype=dtype)
+        out_loc_z, out_glob_z = jax.vmap(lambda s: lin((jnp.zeros((n, m), dtype), s)))(eye_k)
+        col = jnp.moveaxis(out_loc_z, 0, -1)  # (n, m, k)
+        corner = out_glob_z.T  # (k_eq, k_unk)
+        # --- k reverse-mode products for the dense row dF_glob/dY.
+        _, vjp = jax.vjp(lambda Y_: fn(Y_, z, args)[1], Y)
+        (row,) = jax.vmap(vjp)(eye_k)  # (k, n, m)
+
+    jac = BorderedBlockTridiagonal(
+        lower=lower, diag=diag, upper=upper, col=col, row=row, corner=corner
+    )
+    return (F_loc, F_glob), jac
+
+
+def structured_jacobian(
+    fn: Callable[[Array, Array, Any], tuple[Array, Array]],
+    Y: Float[Array, "n m"],
+    z: Float[Array, " k"],
+    args: Any = None,
+) -> BorderedBlockTridiagonal:
+    """Exact bordered block-tridiagonal Jacobian of ``fn`` at ``(Y, z)``.
+
+    See :func:`value_and_structured_jacobian`, of which this drops the residual value.
+    """
+    return value_and_structured_jacobian(fn, Y, z, args)[1]
