@@ -59,6 +59,7 @@ __all__ = [
     "granular_temperature",
     "log_temperature_sensitivities",
     "limiting_stokes",
+    "CHUNK",
 ]
 
 LOG_EPS_M = math.log(0.01)  # ln ε_m, lubrication cut-off ε_m = 0.01 (MFiX default, §4.1)
@@ -203,14 +204,14 @@ class SimpleShear(eqx.Module):
 
         Solves μγ̇² = 2Γ_c(T*) for T* (same Newton/implicit machinery), then
         St* = Φ_v(T*; St = 1)/Γ_c(T*) since Φ_v ∝ 1/St. For St > St* collisions dominate.
-        Returns (St*, converged).
+        Returns (St*, T*/(dγ̇)², converged).
         """
         log_t, ok, _ = self._root(self.balanced_residual, self._start(p, False), p)
         t = jnp.exp(log_t)
         unit = eqx.tree_at(lambda q: q.stokes, p, jnp.ones_like(p.stokes))
         with jax.named_scope("gas_dissipation"):
             st = self.viscous(t, unit) / self.collisional(t, p)
-        return st, ok
+        return st, t, ok
 
 
 # ---- batched entry points --------------------------------------------------------------------
@@ -240,6 +241,27 @@ def _unflat(tree, shape):
     return jax.tree_util.tree_map(lambda x: x.reshape(shape + x.shape[1:]), tree)
 
 
+CHUNK = 128  # batch length of every compiled sweep call (one compile serves any sweep size)
+
+
+def _padded(flat_fn, scene, flat: ShearParams):
+    """``flat_fn(scene, chunk)`` over fixed-length chunks of ``CHUNK`` points (vmapped inside).
+
+    The last chunk is padded with copies of point 0, so one compilation per (function, scene)
+    serves sweeps of any length; the Python loop runs once per chunk, never per point.
+    """
+    n = flat.nu.shape[0]
+    if n == 0:
+        raise ValueError("empty batch")
+    m = -(-n // CHUNK) * CHUNK
+    idx = np.concatenate([np.arange(n), np.zeros(m - n, dtype=int)])
+    outs = [flat_fn(scene, jax.tree_util.tree_map(lambda x, i=idx[k:k + CHUNK]: x[i], flat))
+            for k in range(0, m, CHUNK)]
+    out = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *outs) if len(outs) > 1 \
+        else outs[0]
+    return jax.tree_util.tree_map(lambda x: x[:n], out)
+
+
 def _gas_mask(stokes):
     """Concrete stokes: numpy mask of the gassy points; traced: None (trace the gas term)."""
     try:
@@ -254,9 +276,9 @@ def _split_apply(flat_fn, kt, p: ShearParams, **numerics):
     mask = _gas_mask(flat.stokes)
     if mask is None or mask.all() or not mask.any():
         gas = True if mask is None else bool(mask.all())
-        return _unflat(flat_fn(SimpleShear(kt, gas, **numerics), flat), shape)
+        return _unflat(_padded(flat_fn, SimpleShear(kt, gas, **numerics), flat), shape)
     idx = {g: np.nonzero(mask == g)[0] for g in (True, False)}
-    parts = {g: flat_fn(SimpleShear(kt, g, **numerics),
+    parts = {g: _padded(flat_fn, SimpleShear(kt, g, **numerics),
                         jax.tree_util.tree_map(lambda x, i=i: x[i], flat)) for g, i in idx.items()}
     order = np.argsort(np.concatenate([idx[True], idx[False]]))
     out = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b])[order],
@@ -320,14 +342,15 @@ def limiting_stokes(nu, e, mu_f=0.0, *, kt=None, rdiss_scale=1.0, k1_coeffs=_K1,
 
     At St*: :math:`\Phi_v = \Gamma_c = \mu\dot\gamma^2/2`. For Jenkins–Richman,
     :math:`T^* = T_\mathrm{dry}/2` and :math:`\mathrm{St}^* = 3\nu R_\mathrm{diss}/(b\sqrt{T^*})`
-    with b of §5.1. Broadcasting; returns (St*, converged). e_eff = 1 gives St* = ∞.
+    with b of §5.1. Broadcasting; returns (St*, T*/(dγ̇)², converged), T* being the steady
+    temperature at St = St*. Requires e_eff < 1.
     """
     kt = KineticTheory() if kt is None else kt
     p = make_params(nu, e, mu_f, 1.0, rdiss_scale=rdiss_scale, k1_coeffs=k1_coeffs,
                     log_eps_m=log_eps_m)
     flat, shape = _flat(p)
-    st, ok = _limit_flat(SimpleShear(kt, True, **numerics), flat)
-    return st.reshape(shape), ok.reshape(shape)
+    out = _padded(_limit_flat, SimpleShear(kt, True, **numerics), flat)
+    return tuple(x.reshape(shape) for x in out)
 
 
 def granular_temperature(nu, e, mu_f=0.0, *, d, gamma_dot, tau_s=math.inf, **kwargs):

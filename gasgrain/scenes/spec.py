@@ -26,6 +26,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import importlib.resources
 import math
 from pathlib import Path
@@ -300,8 +301,14 @@ def _unknown(dotted: str) -> SceneError:
     table, _, key = dotted.partition(".")
     if not key:
         return SceneError(f"unknown table '{table}'{suggest(table, TABLES)}", dotted)
+    # nearest key of the (nearest) table first, then the same key in another table, then any
+    close = [table] if table in TABLES else difflib.get_close_matches(table, TABLES, 1, 0.6)
+    near_keys = TABLES[close[0]].keys() if close else ()
+    nearest = difflib.get_close_matches(key, near_keys, 1, 0.6)
     owners = [t for t, cls in TABLES.items() if key in cls.keys()]
-    if owners:
+    if nearest:
+        hint = f" (did you mean '{close[0]}.{nearest[0]}'?)"
+    elif owners:
         hint = f" (did you mean '{owners[0]}.{key}'?)"
     else:
         hint = suggest(dotted, [f"{t}.{k}" for t, cls in TABLES.items() for k in cls.keys()])
@@ -347,6 +354,10 @@ def _check_key(dotted: str) -> None:
     if dotted in ("name", "description"):
         return
     table, _, key = dotted.partition(".")
+    if not key:
+        hint = suggest(dotted, ["name", "description"]) or " (keys look like table.key, e.g. " \
+            "material.e)"
+        raise SceneError(f"unknown key '{dotted}'{hint}", dotted)
     if table not in TABLES or key not in TABLES[table].keys():
         raise _unknown(dotted)
 
@@ -379,9 +390,8 @@ _BUILTIN = importlib.resources.files(__package__).joinpath("builtin")
 
 
 def _builtin_texts() -> dict[str, str]:
-    files = sorted((p for p in _BUILTIN.iterdir() if p.name.endswith(".toml")),
-                   key=lambda p: p.name)
-    return {p.name[: -len(".toml")]: p.read_text(encoding="utf-8") for p in files}
+    texts = {p.name[: -len(".toml")]: p for p in _BUILTIN.iterdir() if p.name.endswith(".toml")}
+    return {name: texts[name].read_text(encoding="utf-8") for name in sorted(texts)}
 
 
 def builtin_scenes() -> dict[str, str]:
@@ -393,33 +403,34 @@ def builtin_scenes() -> dict[str, str]:
 def load_scene(source: str | Path, overrides=()) -> Scene:
     """Load a built-in scene by name, or a TOML file by path, then apply ``overrides``.
 
-    A TOML file without ``name`` is named after its file stem. Errors (unknown scene,
+    ``source`` is a file when it is a :class:`~pathlib.Path` or ends in ``.toml``; otherwise a
+    built-in name is looked up first, then an existing file of that name. A TOML file without ``name`` is named after its file stem. Errors (unknown scene,
     unreadable or malformed file, bad value, unknown key) raise :class:`SceneError` in one line.
     """
-    text_source = str(source)
-    path = Path(source)
-    if isinstance(source, Path) or text_source.endswith(".toml") or path.is_file():
+    text_source, path = str(source), Path(source)
+    texts = _builtin_texts()
+    is_file = isinstance(source, Path) or text_source.endswith(".toml")
+    if not is_file and text_source in texts:
+        label = f"builtin/{text_source}.toml"
+        scene = scene_from_dict(_toml.loads_named(texts[text_source], label), source=label)
+    elif is_file or path.is_file():
         data = _toml.read_toml(path)
         data.setdefault("name", path.stem)
         scene = scene_from_dict(data, source=str(path))
     else:
-        texts = _builtin_texts()
-        if text_source not in texts:
-            raise SceneError(
-                f"unknown scene '{text_source}'{suggest(text_source, texts)}: neither a "
-                f"built-in scene ({', '.join(texts)}) nor a TOML file")
-        label = f"builtin/{text_source}.toml"
-        scene = scene_from_dict(_toml.loads_named(texts[text_source], label), source=label)
+        raise SceneError(
+            f"unknown scene '{text_source}'{suggest(text_source, texts)}: neither a "
+            f"built-in scene ({', '.join(texts)}) nor a TOML file")
     return apply_overrides(scene, overrides)
 
 
 def scene_keys() -> dict[str, str]:
-    """Every dotted key -> ``"default  (allowed)"``, for help texts and documentation."""
+    """Every dotted key -> ``"<default>  allowed: <range>"``, for help texts and documentation."""
     out = {}
     for table, cls in TABLES.items():
         defaults = cls()
         for key, rule in cls.rules().items():
             value = getattr(defaults, key)
             shown = _toml._value(list(value) if isinstance(value, tuple) else value)
-            out[f"{table}.{key}"] = f"{shown}  ({rule.describe()})"
+            out[f"{table}.{key}"] = f"{shown:<34} allowed: {rule.describe()}"
     return out

@@ -1,0 +1,43 @@
+r"""Wall models: boundary ratios for the granular phase (PHYSICS.md §6).
+
+Every model works in the wall frame with the slip ``v`` of the solids relative to the wall,
+the normal stress ``N`` (= the solids pressure at the wall), the wall shear ``S`` (signed like
+``v``; the wall force on the flow is ``-S`` along the slip) and the dissipation rate ``D >= 0``
+of wall collisions per unit area. The flux of fluctuation energy into the flow is
+``Q = S v - D``. The Maxwellian models return ``S/N`` and ``D/(N sqrt(T))`` as functions of
+``xi = v / sqrt(T)``; Johnson & Jackson returns dimensional stress and flux.
+
+- :mod:`~gasgrain.walls.bumpy`: bumpy moving boundaries (§6.1, [R]), any slip, optional
+  bump friction.
+- :mod:`~gasgrain.walls.flat`: flat frictional side walls (§6.2).
+- :mod:`~gasgrain.walls.johnson_jackson`: Johnson & Jackson (1987) (§6.3, P2 Appendix A).
+"""
+
+from . import bumpy as bumpy, flat as flat, johnson_jackson as johnson_jackson
+from .bumpy import (
+    bump_contact_angle as bump_contact_angle,
+    bumpy_wall_ratios as bumpy_wall_ratios,
+    dissipation_coefficient as dissipation_coefficient,
+    slip_coefficient as slip_coefficient,
+)
+from .flat import flat_wall_ratios as flat_wall_ratios
+from .johnson_jackson import (
+    dilute_a1_coefficient as dilute_a1_coefficient,
+    energy_flux as energy_flux,
+    shear_stress as shear_stress,
+)
+
+
+__all__ = [
+    "bumpy",
+    "flat",
+    "johnson_jackson",
+    "bump_contact_angle",
+    "bumpy_wall_ratios",
+    "dissipation_coefficient",
+    "slip_coefficient",
+    "flat_wall_ratios",
+    "dilute_a1_coefficient",
+    "energy_flux",
+    "shear_stress",
+]

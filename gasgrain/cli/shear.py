@@ -1,0 +1,199 @@
+"""``gasgrain shear``: homogeneous simple shear of a gas–solid suspension (PHYSICS.md §5.1).
+
+Sweeps ν × St (several ``--nu`` or ``--stokes`` values; ``inf`` = dry), prints a table, the dry
+limit and the limiting Stokes number St* (Φ_v = Γ_c) per ν, and writes ``DIR/shear.csv``
+(columns ``nu,e,friction,rdiss_scale,stokes,T_over_dgamma2,viscous_over_collisional``) and
+``DIR/shear.png`` (T/(dγ̇)² against St, log axes, dry limits dashed). ``--sensitivities`` also
+writes ``DIR/shear_sensitivities.csv`` (∂ ln T/∂p by implicit differentiation).
+
+All inputs are validated before anything is computed; user errors exit 2 with one line naming
+the field and its allowed range; files are staged and renamed into place only on success.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._common import NotConvergedError, OutputStage, UserError, check_range, default_out
+from ._common import parse_float
+
+
+__all__ = ["add_parser", "run"]
+
+DEFAULT_NU = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
+DEFAULT_STOKES = tuple(float(s) for s in np.logspace(0.0, 4.0, 17)) + (math.inf,)
+CSV_COLUMNS = ("nu", "e", "friction", "rdiss_scale", "stokes", "T_over_dgamma2",
+               "viscous_over_collisional")
+
+# Closure option names (KineticTheory keywords); the radial list follows the catalogue.
+_RADIAL = ("carnahan_starling", "bagnold", "lun_savage", "ma_ahmadi", "torquato")
+_TRANSPORT = ("jenkins_richman", "lun", "gidaspow")
+_DISSIPATION = ("jenkins_richman", "lun")
+_FRICTION = ("first_order", "exp_fit")
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser(
+        "shear", help="homogeneous simple shear: steady T/(d gamma)^2 over a sweep of St",
+        description="Steady granular temperature of homogeneous simple shear in a viscous gas: "
+        "production = collisional + viscous dissipation (PHYSICS.md 5.1). St = tau_s * "
+        "gamma_dot with tau_s = rho_s d^2/(18 mu_g); 'inf' means dry.")
+    p.add_argument("--nu", type=parse_float, nargs="+", default=list(DEFAULT_NU), metavar="X",
+                   help="solid volume fraction(s), 0 < nu < packing (default: %(default)s)")
+    p.add_argument("--e", type=parse_float, default=0.95, metavar="X",
+                   help="normal restitution, 0 < e <= 1 (default: %(default)s)")
+    p.add_argument("--friction", type=parse_float, default=0.0, metavar="X",
+                   help="Coulomb friction mu_f >= 0, entering through e_eff (default: %(default)s)")
+    p.add_argument("--friction-model", choices=_FRICTION, default="first_order",
+                   help="effective restitution: first_order e - (pi/2) mu_f, or exp_fit "
+                   "(default: %(default)s)")
+    p.add_argument("--rdiss-scale", type=parse_float, default=1.0, metavar="X",
+                   help="multiplier on Sangani's R_diss, > 0 (default: %(default)s)")
+    p.add_argument("--eps-m", type=parse_float, default=0.01, metavar="X",
+                   help="lubrication cut-off eps_m, 0 < eps_m < 1 (default: %(default)s)")
+    p.add_argument("--stokes", type=parse_float, nargs="+", default=None, metavar="X",
+                   help="Stokes number(s) St > 0, or inf for dry (default: 17 values "
+                   "log-spaced over [1, 1e4] plus inf)")
+    p.add_argument("--g0", choices=_RADIAL, default="carnahan_starling",
+                   help="radial distribution at contact (default: %(default)s)")
+    p.add_argument("--transport", choices=_TRANSPORT, default="jenkins_richman",
+                   help="shear viscosity closure (default: %(default)s)")
+    p.add_argument("--dissipation", choices=_DISSIPATION, default="jenkins_richman",
+                   help="collisional dissipation form (default: %(default)s)")
+    p.add_argument("--sensitivities", action="store_true",
+                   help="also write shear_sensitivities.csv (d ln T/d parameter)")
+    p.add_argument("--out", default=default_out("shear"), metavar="DIR",
+                   help="output folder (default: %(default)s)")
+    p.set_defaults(func=run)
+    return p
+
+
+def _validate(args, kt):
+    """Every check before any computation; returns (nus, stokes, e_eff)."""
+    packing = float(kt.packing)
+    for nu in args.nu:
+        check_range("nu", nu, 0.0, packing, lo_open=True, hi_open=True)
+    check_range("e", args.e, 0.0, 1.0, lo_open=True)
+    check_range("friction", args.friction, 0.0, math.inf, hi_open=True)
+    e_eff = float(kt.effective_restitution(args.e, args.friction))
+    if not e_eff > 0.0:
+        raise UserError(f"friction={args.friction} gives effective restitution e_eff={e_eff:.4g} "
+                        f"with e={args.e}; friction must keep e_eff in (0, 1]")
+    check_range("rdiss-scale", args.rdiss_scale, 0.0, math.inf, lo_open=True, hi_open=True)
+    check_range("eps-m", args.eps_m, 0.0, 1.0, lo_open=True, hi_open=True)
+    stokes = list(DEFAULT_STOKES) if args.stokes is None else list(args.stokes)
+    for st in stokes:
+        check_range("stokes", st, 0.0, math.inf, lo_open=True)
+    return np.asarray(args.nu, dtype=float), np.asarray(stokes, dtype=float), e_eff
+
+
+def _fmt(x) -> str:
+    x = float(x)
+    return ("inf" if x > 0 else "-inf") if math.isinf(x) else f"{x:.10g}"
+
+
+def _plot(path, nus, stokes, t, t_dry, st_star, t_star):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fin = np.isfinite(stokes)
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    for i, nu in enumerate(nus):
+        (line,) = ax.plot(stokes[fin], t[i, fin], marker=".", label=f"nu = {nu:g}")
+        if np.isfinite(t_dry[i]):
+            ax.axhline(t_dry[i], color=line.get_color(), ls="--", lw=0.9)
+        if np.isfinite(st_star[i]) and fin.any():
+            if stokes[fin].min() <= st_star[i] <= stokes[fin].max():
+                ax.plot([st_star[i]], [t_star[i]], "x", color=line.get_color())
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("St = tau_s * gamma_dot")
+    ax.set_ylabel("T / (d gamma_dot)^2")
+    ax.set_title("Homogeneous simple shear (dashed: dry limit; x: St* where Phi_v = Gamma_c)",
+                 fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(args) -> int:
+    from gasgrain.closures import KineticTheory  # heavy imports after argparse
+
+    try:
+        kt = KineticTheory(radial=args.g0, transport=args.transport,
+                           dissipation=args.dissipation, friction=args.friction_model)
+    except (ValueError, KeyError) as exc:
+        raise UserError(f"closure choice not available: {exc}") from None
+    nus, stokes, e_eff = _validate(args, kt)
+
+    from gasgrain.scenes import shear as scene
+
+    kw = dict(kt=kt, rdiss_scale=args.rdiss_scale, log_eps_m=math.log(args.eps_m))
+    grid_nu, grid_st = np.meshgrid(nus, stokes, indexing="ij")
+    sol = scene.simple_shear_temperature(grid_nu, args.e, args.friction, grid_st, **kw)
+    t = np.asarray(sol.t_over_dgamma2)
+    ratio = np.asarray(sol.viscous_over_collisional)
+    ok = np.asarray(sol.converged)
+    dry = scene.simple_shear_temperature(nus, args.e, args.friction, math.inf, **kw)
+    st_star, t_star, ok_star = (np.asarray(a) for a in
+                                scene.limiting_stokes(nus, args.e, args.friction, **kw))
+    t_dry = np.asarray(dry.t_over_dgamma2)
+    ok_dry = np.asarray(dry.converged)
+    if e_eff >= 1.0:  # elastic and dry: no steady state, T grows without bound
+        elastic_dry = np.isinf(grid_st)
+        t, ratio, ok = np.where(elastic_dry, np.inf, t), np.where(elastic_dry, 0.0, ratio), \
+            ok | elastic_dry
+        t_dry, ok_dry = np.full_like(t_dry, np.inf), np.ones_like(ok_dry)
+        st_star, ok_star = np.full_like(st_star, np.inf), np.ones_like(ok_star)
+        t_star = np.full_like(t_star, np.nan)
+
+    rows = [",".join(CSV_COLUMNS)]
+    lines = [f"{'nu':>6} {'e':>5} {'friction':>8} {'rdiss':>6} {'St':>10} "
+             f"{'T/(d g)^2':>12} {'Phi_v/Gam_c':>12}"]
+    for i, nu in enumerate(nus):
+        for j, st in enumerate(stokes):
+            vals = (nu, args.e, args.friction, args.rdiss_scale, st, t[i, j], ratio[i, j])
+            rows.append(",".join(_fmt(v) for v in vals))
+            flag = "" if ok[i, j] else "  (not converged)"
+            lines.append(f"{nu:6.3g} {args.e:5.3g} {args.friction:8.3g} {args.rdiss_scale:6.3g} "
+                         f"{_fmt(st):>10.10} {t[i, j]:12.5g} {ratio[i, j]:12.4g}{flag}")
+    lines.append("")
+    lines.append(f"e_eff = {e_eff:.4f}; St = tau_s*gamma_dot, tau_s = rho_s d^2/(18 mu_g)")
+    lines.append(f"{'nu':>6} {'dry T/(d g)^2':>14} {'St* (Phi_v=Gam_c)':>18}")
+    for i, nu in enumerate(nus):
+        lines.append(f"{nu:6.3g} {t_dry[i]:14.5g} {st_star[i]:18.5g}")
+    if nus.max() > 0.45:
+        lines.append("note: Sangani's R_diss fit is used above nu = 0.45 (k1 < 0 above 0.471).")
+    if np.any(stokes < 1.0):
+        lines.append("note: St < 1 lies outside the validity of the dissipation law (St >~ 1).")
+    lines.append("note: isotropic theory; it diverges as nu -> 0 at finite St (Tsao & Koch 1995).")
+
+    bad = int((~ok).sum() + (~ok_dry).sum() + (~ok_star).sum())
+    with OutputStage(args.out) as stage:
+        stage.write_text("shear.csv", "\n".join(rows) + "\n")
+        _plot(stage.path("shear.png"), nus, stokes, t, t_dry, st_star, t_star)
+        if args.sensitivities:
+            stage.write_text("shear_sensitivities.csv",
+                             _sensitivity_csv(scene, grid_nu, grid_st, args, kw))
+    print("\n".join(lines))
+    print(f"wrote {args.out}/shear.csv and {args.out}/shear.png")
+    if bad:
+        raise NotConvergedError(f"{bad} simple-shear solve(s) did not converge (see table)")
+    return 0
+
+
+def _sensitivity_csv(scene, grid_nu, grid_st, args, kw) -> str:
+    s = scene.log_temperature_sensitivities(grid_nu, args.e, args.friction, grid_st, **kw)
+    names = ["nu", "stokes", "dlnT_dnu", "dlnT_de", "dlnT_dfriction", "dlnT_drdiss_scale",
+             "dlnT_dstokes", "dlnT_dlog_eps_m"] + [f"dlnT_dk1_{k}" for k in range(4)]
+    cols = [grid_nu, grid_st, s.nu, s.e, s.mu_f, s.rdiss_scale, s.stokes, s.log_eps_m] + \
+        [s.k1_coeffs[..., k] for k in range(4)]
+    cols = [np.asarray(c).ravel() for c in cols]
+    out = [",".join(names)]
+    out += [",".join(_fmt(c[i]) for c in cols) for i in range(cols[0].size)]
+    return "\n".join(out) + "\n"

@@ -1,0 +1,217 @@
+"""``gasgrain scenes`` and ``gasgrain solve``: list scenes, solve one, write its outputs.
+
+``gasgrain solve SCENE [--set table.key=value ...] [--out DIR]`` loads a built-in scene or a
+TOML file, applies the overrides, validates everything (a bad scene exits 2 and writes
+nothing), then calls :func:`gasgrain.scenes.couette.solve_scene`. On success it writes
+
+- ``profile.csv``: ``r_over_d, nu, T_over_dU2, sqrtT_over_dU, us_over_dU[, ug_over_dU]``
+  (header row, ``%.10g``; lengths in d, speeds in ΔU, T in ΔU²);
+- ``summary.json``: the solver summary (convergence, balances, warnings, timing) plus the
+  full scene under ``"scene"``;
+- ``profile.png``; and in 2D ``fields.npz`` and ``fields.png``.
+
+A solve that does not converge writes only ``failure.json`` (residual history, dominant
+equation and location, suggestions, and the summary) and exits 3. Output files of an earlier
+run in the same folder that this run did not rewrite are removed, so the folder always
+describes one run.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..scenes.spec import SceneError, builtin_scenes, load_scene, scene_keys, scene_to_dict, \
+    scene_to_toml
+from ._common import NotConvergedError, OutputStage, UserError, default_out
+
+
+__all__ = ["add_parser", "run_scenes", "run_solve", "OUTPUT_FILES"]
+
+OUTPUT_FILES = ("profile.csv", "summary.json", "profile.png", "fields.npz", "fields.png",
+                "failure.json")
+PROFILE_COLUMNS = ("r_over_d", "nu", "T_over_dU2", "sqrtT_over_dU", "us_over_dU")
+
+
+def add_parser(subparsers) -> None:
+    """Register the ``scenes`` and ``solve`` subcommands."""
+    p = subparsers.add_parser(
+        "scenes", help="list the built-in scenes",
+        description="List the built-in scenes (one line each), show one as TOML, or list "
+                    "every scene key with its default and allowed range.")
+    p.add_argument("--show", metavar="SCENE",
+                   help="print SCENE (a built-in name or a TOML file) as a full TOML document")
+    p.add_argument("--keys", action="store_true",
+                   help="list every key usable with --set, with its default and allowed range")
+    p.set_defaults(func=run_scenes)
+
+    q = subparsers.add_parser(
+        "solve", help="solve the steady profile of a scene",
+        description="Solve the steady radial profile of a Couette-cell scene and write "
+                    "profile.csv, summary.json and profile.png (exit 2: bad scene, nothing "
+                    "written; exit 3: not converged, failure.json only).")
+    q.add_argument("scene", metavar="SCENE",
+                   help="a built-in scene name (see `gasgrain scenes`) or a TOML file")
+    q.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE",
+                   help="override one scene value, e.g. --set material.e=0.9 or "
+                        "--set flow.stokes=inf (repeatable; see `gasgrain scenes --keys`)")
+    q.add_argument("--out", default=default_out("solve"), metavar="DIR",
+                   help="output folder (default: %(default)s)")
+    q.add_argument("--check", action="store_true",
+                   help="validate the scene, print it as TOML and exit: no solve, no files")
+    q.set_defaults(func=run_solve)
+
+
+def _load(source: str, overrides) -> object:
+    try:
+        return load_scene(source, overrides)
+    except SceneError as exc:
+        raise UserError(str(exc)) from None
+
+
+def run_scenes(args) -> int:
+    """Print the built-in scenes, one scene as TOML (``--show``), or the keys (``--keys``)."""
+    if args.show:
+        sys.stdout.write(scene_to_toml(_load(args.show, ())))
+        return 0
+    if args.keys:
+        keys = scene_keys()
+        width = max(map(len, keys))
+        for key, text in keys.items():
+            print(f"{key:<{width}}  {text}")
+        return 0
+    scenes = builtin_scenes()
+    width = max(map(len, scenes))
+    for name, description in scenes.items():
+        print(f"{name:<{width}}  {description}")
+    return 0
+
+
+def _load_solver():
+    """The Couette solver, imported only when a solve runs (it pulls in JAX)."""
+    try:
+        from ..scenes.couette import solve_scene
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith("gasgrain.scenes.couette"):
+            raise UserError("the Couette solver (gasgrain.scenes.couette) is not available "
+                            "in this installation") from None
+        raise
+    return solve_scene
+
+
+def _check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+
+
+def _profile_table(profile) -> tuple[list[str], np.ndarray]:
+    names = list(profile)
+    missing = [c for c in PROFILE_COLUMNS if c not in profile]
+    if missing:
+        raise RuntimeError(f"solver profile lacks the columns {missing}")
+    columns = [np.asarray(profile[n], dtype=float) for n in names]
+    if any(c.ndim != 1 or c.shape != columns[0].shape for c in columns):
+        raise RuntimeError("solver profile columns must be 1D arrays of one length")
+    return names, np.column_stack(columns)
+
+
+def _all_finite(result) -> bool:
+    arrays = list(result.profile.values()) + list((result.fields or {}).values())
+    return all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays)
+
+
+def _remove_stale(out: Path, written) -> None:
+    for name in OUTPUT_FILES:
+        if name not in written and (out / name).is_file():
+            (out / name).unlink()
+
+
+def _as_float(x) -> float | None:
+    """``x`` as a finite Python float, or None (numbers may arrive as numpy/JAX scalars)."""
+    try:
+        value = float(x)
+    except (TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _failure_message(scene, summary, failure) -> str:
+    parts = [f"{scene.name}: Newton did not converge"]
+    if summary.get("newton_iterations") is not None:
+        parts.append(f"after {summary['newton_iterations']} iterations")
+    residual = _as_float(summary.get("residual_norm"))
+    if residual is not None:
+        parts.append(f"(residual {residual:.3g})")
+    text = " ".join(parts)
+    eq = failure.get("dominant_equation")
+    loc = _as_float(failure.get("dominant_location_r_over_d"))
+    if eq is not None:
+        where = f" at r/d={loc:.4g}" if loc is not None else ""
+        text += f"; dominant residual: {eq}{where}"
+    tips = failure.get("suggestions") or []
+    if tips:
+        text += f"; try: {tips[0]}"
+    return text
+
+
+def run_solve(args) -> int:
+    """Validate, solve, write the outputs (exit 0), or failure.json only (exit 3)."""
+    scene = _load(args.scene, args.overrides)
+    out = Path(args.out)
+    _check_out(out)
+    if args.check:
+        sys.stdout.write(scene_to_toml(scene))
+        return 0
+    solve_scene = _load_solver()
+    try:
+        result = solve_scene(scene, progress=True)
+    except SceneError as exc:
+        raise UserError(str(exc)) from None
+    except NotImplementedError as exc:
+        raise UserError(f"{scene.name}: {exc}") from None
+
+    summary = dict(result.summary)
+    summary["scene"] = scene_to_dict(scene)
+    converged = bool(result.converged)
+    failure = dict(result.failure or {})
+    if converged and not _all_finite(result):
+        converged = False
+        failure.setdefault("suggestions", []).append(
+            "the solver reported convergence but the profile holds non-finite values: report "
+            "this scene as a bug")
+    if not converged:
+        summary["converged"] = False
+        with OutputStage(out) as st:
+            st.write_json("failure.json", {**failure, "summary": summary})
+        _remove_stale(out, st.names)
+        raise NotConvergedError(
+            _failure_message(scene, summary, failure) + f"; wrote {out / 'failure.json'}",
+            files={"failure.json": out / "failure.json"})
+
+    from . import plots
+
+    names, table = _profile_table(result.profile)
+    title = f"{scene.name}: St={scene.flow.stokes:g}, nu_mean={scene.flow.nu_mean:g}"
+    with OutputStage(out) as st:
+        np.savetxt(st.path("profile.csv"), table, fmt="%.10g", delimiter=",",
+                   header=",".join(names), comments="")
+        st.write_json("summary.json", summary)
+        plots.plot_profile(result.profile, st.path("profile.png"), planes=scene.bump_planes,
+                           title=title)
+        if result.fields is not None:
+            fields = {k: np.asarray(v) for k, v in result.fields.items()}
+            np.savez(st.path("fields.npz"), **fields)
+            plots.plot_fields(fields, st.path("fields.png"), title=title)
+    _remove_stale(out, st.names)
+
+    for warning in summary.get("warnings") or []:
+        print(f"gasgrain: warning: {warning}", file=sys.stderr)
+    residual = _as_float(summary.get("residual_norm"))
+    res = f", residual {residual:.2e}" if residual is not None else ""
+    print(f"{scene.name}: converged in {summary.get('newton_iterations', '?')} Newton "
+          f"iterations{res}; wrote {', '.join(st.names)} to {out}")
+    return 0

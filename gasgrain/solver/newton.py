@@ -1,0 +1,290 @@
+r"""Damped Newton solver for structured steady residuals ``fn(Y, z, args) = 0``.
+
+Each step assembles the exact bordered block-tridiagonal Jacobian
+(:func:`~gasgrain.solver.structured_jacobian.value_and_structured_jacobian`), factorises it
+directly (:func:`~gasgrain.solver.block_tridiagonal.factor_bordered`) and solves
+:math:`J\,\delta = -F`. No Krylov method is involved: unpreconditioned GMRES stalls on these
+Jacobians already at ``n = 32`` cells.
+
+Globalisation
+-------------
+*Backtracking line search* (``line_search=True``) on the merit :math:`f = \|F\|_2^2`: a trial
+:math:`y + \lambda\delta` (projected onto the optional box ``[lower, upper]``) is accepted when
+it is finite and satisfies the Armijo condition
+:math:`f(y + \lambda\delta) \le (1 - 2 c\lambda) f(y)`, :math:`c = 10^{-4}` (for the Newton
+direction :math:`\nabla f\cdot\delta = -2f`). Otherwise :math:`\lambda` is halved, down to
+``min_step``. A non-finite trial counts as "too big" and is halved too
+(Dennis & Schnabel 1996, *Numerical Methods for Unconstrained Optimization and Nonlinear
+Equations*, §6.3).
+
+*Pseudo-transient continuation* (``ptc_dt0`` set): solve :math:`(J + I/\Delta t)\delta = -F`
+(shift on the local equations, optionally masked by ``ptc_mask``) with switched evolution
+relaxation :math:`\Delta t_{k+1} = \Delta t_k \|F_k\|/\|F_{k+1}\|` capped at ``ptc_dt_max``
+(Kelley & Keyes 1998, SIAM J. Numer. Anal. 35, 508, Eq. 1.4; Mulder & Van Leer 1985). It
+assumes :math:`\dot y = -F(y)` is stable, i.e. that the residual is written with the sign of a
+dissipative operator (``-(a u')' + ...``). The line search then only rejects non-finite trials
+(the shifted direction need not descend on :math:`f`). Once :math:`\Delta t` is large this is
+plain Newton, so the final convergence is still quadratic.
+
+Convergence (scaled max-norms)
+------------------------------
+Converged when :math:`\|F\|_\infty \le \mathrm{atol} + \mathrm{rtol}\,\|F(y_0)\|_\infty`, or
+when the full Newton step is below the round-off floor of the iterate,
+:math:`\max_j |\delta_j| / (\mathrm{atol} + \mathrm{rtol}|y_j|) \le 1` (then the step is
+taken unconditionally; with continuation, only once :math:`\Delta t` = ``ptc_dt_max``).
+``residual_history[k]`` is :math:`\|F\|_\infty` after ``k`` steps.
+
+Everything runs inside one ``jax.lax.while_loop`` (with a nested one for the line search): the
+solver is jittable and vmappable over ``args``; on failure the last finite iterate is returned.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+from .block_tridiagonal import factor_bordered
+from .structured_jacobian import value_and_structured_jacobian
+
+
+__all__ = ["RESULTS", "NewtonSolution", "solve_structured"]
+
+_ARMIJO_C = 1e-4
+
+
+class RESULTS(eqx.Enumeration):
+    """Outcome codes of :func:`solve_structured` (compare with ``sol.result == RESULTS.x``)."""
+
+    successful = ""
+    max_steps_reached = "The maximum number of Newton steps was reached before convergence."
+    nonfinite = "The residual or the Newton direction became non-finite (NaN/inf)."
+    line_search_failed = "The line search found no acceptable step above `min_step`."
+
+
+class NewtonSolution(eqx.Module):
+    """Result of :func:`solve_structured`.
+
+    Attributes
+    ----------
+    Y, z : Array
+        Last accepted (finite) iterate; shapes ``(n, m)`` and ``(k,)``.
+    result : RESULTS
+        Outcome code.
+    steps : Array (int)
+        Number of accepted Newton steps.
+    residual_norm : Array
+        :math:`\\|F\\|_\\infty` at ``(Y, z)``.
+    residual_history : Array, shape (max_steps + 1,)
+        :math:`\\|F\\|_\\infty` after each accepted step, padded with NaN.
+    """
+
+    Y: Float[Array, "n m"]
+    z: Float[Array, " k"]
+    result: RESULTS
+    steps: Int[Array, ""]
+    residual_norm: Float[Array, ""]
+    residual_history: Float[Array, " max_steps+1"]
+
+
+def _maxabs(*xs):
+    return jnp.max(jnp.stack([jnp.max(jnp.abs(x), initial=0.0) for x in xs]))
+
+
+def _sumsq(*xs):
+    return sum(jnp.sum(x**2) for x in xs)
+
+
+def _all_finite(*xs):
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in xs]))
+
+
+def _dense_direction(fn, Y, z, args, shift):
+    """Newton direction with a dense ``jax.jacfwd`` Jacobian (baseline for benchmarks)."""
+    n, m = Y.shape
+
+    def flat(v):
+        Fl, Fg = fn(v[: n * m].reshape(n, m), v[n * m :], args)
+        return jnp.concatenate([Fl.ravel(), Fg])
+
+    v = jnp.concatenate([Y.ravel(), z])
+    F = flat(v)
+    J = jax.jacfwd(flat)(v)
+    s = jnp.concatenate([jnp.broadcast_to(shift, (n, m)).ravel(), jnp.zeros_like(z)])
+    d = jnp.linalg.solve(J + jnp.diag(s), -F)
+    return (F[: n * m].reshape(n, m), F[n * m :]), (d[: n * m].reshape(n, m), d[n * m :])
+
+
+def _structured_direction(fn, Y, z, args, shift):
+    (F_loc, F_glob), jac = value_and_structured_jacobian(fn, Y, z, args)
+    jac = jac.add_to_diagonal(shift)
+    dY, dz = factor_bordered(jac).solve(-F_loc, -F_glob)
+    return (F_loc, F_glob), (dY, dz)
+
+
+@eqx.filter_jit
+def _solve(fn, Y0, z0, args, rtol, atol, max_steps, line_search, lower, upper, min_step,
+           ptc_dt0, ptc_dt_max, ptc_mask, linear_solver):
+    dtype = jnp.result_type(Y0, z0, jnp.float64 if jax.config.jax_enable_x64 else jnp.float32)
+    Y0 = jnp.asarray(Y0, dtype)
+    z0 = jnp.asarray(z0, dtype)
+    n, m = Y0.shape
+    lo = jnp.broadcast_to(jnp.asarray(-jnp.inf if lower is None else lower, dtype), (n, m))
+    hi = jnp.broadcast_to(jnp.asarray(jnp.inf if upper is None else upper, dtype), (n, m))
+    Y0 = jnp.clip(Y0, lo, hi)
+    use_ptc = ptc_dt0 is not None
+    mask = jnp.broadcast_to(jnp.asarray(1.0 if ptc_mask is None else ptc_mask, dtype), (n, m))
+    direction = _dense_direction if linear_solver == "dense" else _structured_direction
+
+    F0_loc, F0_glob = fn(Y0, z0, args)
+    f0 = _maxabs(F0_loc, F0_glob)
+    ftol = atol + rtol * f0
+    finite0 = _all_finite(F0_loc, F0_glob)
+    history = jnp.full((max_steps + 1,), jnp.nan, dtype).at[0].set(f0)
+    result0 = RESULTS.where(finite0, RESULTS.successful, RESULTS.nonfinite)
+    done0 = (~finite0) | (f0 <= atol)
+    dt0 = jnp.asarray(jnp.inf if ptc_dt0 is None else ptc_dt0, dtype)
+    init = (Y0, z0, F0_loc, F0_glob, f0, jnp.array(0), result0, done0, history, dt0)
+
+    def cond(carry):
+        *_, step, _result, done, _h, _dt = carry
+        return (~done) & (step < max_steps)
+
+    def body(carry):
+        Y, z, F_loc, F_glob, fnorm, step, result, done, history, dt = carry
+        shift = mask / dt if use_ptc else jnp.zeros((n, m), dtype)
+        _, (dY, dz) = direction(fn, Y, z, args, shift)
+        dir_ok = _all_finite(dY, dz)
+        dY = jnp.where(dir_ok, dY, 0.0)
+        dz = jnp.where(dir_ok, dz, 0.0)
+        scaled = jnp.maximum(
+            _maxabs(dY / (atol + rtol * jnp.abs(Y))), _maxabs(dz / (atol + rtol * jnp.abs(z)))
+        )
+        small = dir_ok & (scaled <= 1.0)
+        if use_ptc:  # a shifted step is small because dt is: only trust it once dt is maximal
+            small = small & (dt >= ptc_dt_max)
+        f2 = _sumsq(F_loc, F_glob)
+
+        def trial(lam):
+            Yt = jnp.clip(Y + lam * dY, lo, hi)
+            zt = z + lam * dz
+            Ft_loc, Ft_glob = fn(Yt, zt, args)
+            finite = _all_finite(Ft_loc, Ft_glob)
+            ft2 = jnp.where(finite, _sumsq(Ft_loc, Ft_glob), jnp.inf)
+            if use_ptc or not line_search:
+                ok = finite
+            else:
+                ok = finite & ((ft2 <= (1.0 - 2.0 * _ARMIJO_C * lam) * f2) | small)
+            return Yt, zt, Ft_loc, Ft_glob, finite, ok
+
+        def ls_cond(c):
+            lam, *_, ok = c
+            return line_search & (~ok) & (0.5 * lam >= min_step)
+
+        def ls_body(c):
+            lam = 0.5 * c[0]
+            return (lam, *trial(lam))
+
+        lam, Yt, zt, Ft_loc, Ft_glob, finite, ok = jax.lax.while_loop(
+            ls_cond, ls_body, (jnp.asarray(1.0, dtype), *trial(jnp.asarray(1.0, dtype)))
+        )
+        accept = dir_ok & ok
+        fnew = jnp.where(accept, _maxabs(Ft_loc, Ft_glob), fnorm)
+        keep = lambda new, old: jnp.where(accept, new, old)  # noqa: E731
+        Y, z, F_loc, F_glob = keep(Yt, Y), keep(zt, z), keep(Ft_loc, F_loc), keep(Ft_glob, F_glob)
+        step = step + accept.astype(step.dtype)
+        history = jnp.where(accept, history.at[step].set(fnew), history)
+        converged = accept & ((fnew <= ftol) | small)
+        fail_code = RESULTS.where(
+            (~dir_ok) | ((~finite) & (not line_search)), RESULTS.nonfinite, RESULTS.line_search_failed
+        )
+        result = RESULTS.where(accept, RESULTS.successful, fail_code)
+        done = converged | (~accept)
+        if use_ptc:
+            dt = jnp.minimum(dt * fnorm / jnp.maximum(fnew, jnp.finfo(dtype).tiny), ptc_dt_max)
+        return Y, z, F_loc, F_glob, fnew, step, result, done, history, dt
+
+    Y, z, F_loc, F_glob, fnorm, step, result, done, history, _ = jax.lax.while_loop(cond, body, init)
+    result = RESULTS.where(done, result, RESULTS.max_steps_reached)
+    return NewtonSolution(Y=Y, z=z, result=result, steps=step, residual_norm=fnorm,
+                          residual_history=history)
+
+
+def solve_structured(
+    fn: Callable[[Array, Array, Any], tuple[Array, Array]],
+    Y0: Float[Array, "n m"],
+    z0: Float[Array, " k"],
+    args: Any = None,
+    *,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    max_steps: int = 50,
+    line_search: bool = True,
+    lower: Float[Array, "..."] | None = None,
+    upper: Float[Array, "..."] | None = None,
+    throw: bool = False,
+    min_step: float = 2.0**-30,
+    ptc_dt0: float | None = None,
+    ptc_dt_max: float = 1e12,
+    ptc_mask: Float[Array, "..."] | None = None,
+    linear_solver: Literal["structured", "dense"] = "structured",
+) -> NewtonSolution:
+    r"""Solve ``fn(Y, z, args) = (0, 0)`` by damped Newton with structured direct linear algebra.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(Y, z, args) -> (F_loc, F_glob)``; ``F_loc[i]`` depends on cells ``i-1, i, i+1`` of
+        ``Y`` and on ``z``; ``F_glob`` on anything (see ``structured_jacobian``).
+    Y0, z0 : Array
+        Initial guess, shapes ``(n, m)`` and ``(k,)``.
+    args : pytree
+        Parameters passed to ``fn`` (may be batched with ``jax.vmap``).
+    rtol, atol : float
+        Tolerances of the scaled max-norm tests (module docstring).
+    max_steps : int
+        Maximum number of accepted Newton steps (static).
+    line_search : bool
+        Backtracking (Armijo, halving) line search on :math:`\|F\|_2^2`; if False, full steps
+        are taken and a non-finite trial stops the solve with ``RESULTS.nonfinite``.
+    lower, upper : Array or None
+        Optional box on ``Y``, broadcast to ``(n, m)`` (per field: shape ``(m,)``); iterates are
+        projected onto it.
+    throw : bool
+        Raise (at run time, also under ``jit``) if the result is not successful.
+    min_step : float
+        Smallest line-search step length before ``RESULTS.line_search_failed``.
+    ptc_dt0, ptc_dt_max, ptc_mask : optional
+        Pseudo-transient continuation: initial and maximum pseudo time step, and a 0/1 mask
+        (broadcast to ``(n, m)``) of the local equations that get the ``1/dt`` shift (e.g. 0
+        on algebraic ghost-cell equations). Off when ``ptc_dt0`` is None.
+    linear_solver : {"structured", "dense"}
+        "dense" uses ``jax.jacfwd`` + ``jnp.linalg.solve`` (a baseline for benchmarks).
+
+    Returns
+    -------
+    NewtonSolution
+        With the last finite iterate whatever the outcome.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> fn = lambda Y, z, a: (Y**2 - a, z - 1.0)
+    >>> sol = solve_structured(fn, jnp.ones((4, 1)), jnp.zeros(1), 2.0)
+    >>> bool(sol.result == RESULTS.successful), round(float(sol.Y[0, 0]), 6)
+    (True, 1.414214)
+    """
+    if linear_solver not in ("structured", "dense"):
+        raise ValueError(f"linear_solver must be 'structured' or 'dense', got {linear_solver!r}")
+    if jnp.ndim(Y0) != 2 or jnp.ndim(z0) != 1:
+        raise ValueError(f"Y0 must have shape (n, m) and z0 shape (k,), got {jnp.shape(Y0)}, {jnp.shape(z0)}")
+    sol = _solve(fn, Y0, z0, args, rtol, atol, int(max_steps), bool(line_search), lower, upper,
+                 min_step, ptc_dt0, ptc_dt_max, ptc_mask, linear_solver)
+    if throw:
+        Y = sol.result.error_if(sol.Y, sol.result != RESULTS.successful)
+        sol = eqx.tree_at(lambda s: s.Y, sol, Y)
+    return sol

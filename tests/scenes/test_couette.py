@@ -1,0 +1,120 @@
+"""Physics checks of the 1D Couette cell: audits, limits, symmetry, effects, hard cases."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from gasgrain.scenes.couette import solve_scene
+from gasgrain.scenes.couette_model import model_from_scene, params_from_scene
+from gasgrain.scenes.couette_residual import initial_guess, make_residual
+from gasgrain.scenes.spec import load_scene
+
+
+def _solve(name="microgravity-cell", *overrides, cells=48):
+    scene = load_scene(name, [f"geometry.cells={cells}", *overrides])
+    res = solve_scene(scene)
+    assert res.converged, res.failure
+    return res
+
+
+def test_fig2_cell_converges_and_torque_closes():
+    res = _solve()
+    b = res.summary["balances"]
+    assert b["torque_imbalance_rel"] < 1e-8
+    assert b["power_imbalance_rel"] < 2e-2
+    prof = res.profile
+    assert np.all(np.isfinite(prof["sqrtT_over_dU"]))
+    # the mean solid fraction constraint holds
+    r = prof["r_over_d"]
+    assert abs(np.sum(prof["nu"] * r) / np.sum(r) - 0.40) < 1e-9
+    assert res.summary["newton_iterations"] < 40
+
+
+def test_power_imbalance_shrinks_at_second_order():
+    errs = []
+    ns = [16, 32, 64, 128]
+    for n in ns:
+        b = _solve("microgravity-cell", cells=n).summary["balances"]
+        errs.append(b["power_imbalance_rel"])
+    slope = -np.polyfit(np.log(ns), np.log(errs), 1)[0]
+    assert slope > 1.8, (errs, slope)
+
+
+def test_planar_limit_of_annulus():
+    gap = 9.0
+    planar = _solve("planar-couette", "effects.curvature=false", f"geometry.gap={gap}")
+    big = 1e5
+    ann = _solve(
+        "microgravity-cell", "effects.curvature=false", f"geometry.r_inner={big}",
+        f"geometry.r_outer={big + gap}",
+    )
+    for col in ("nu", "sqrtT_over_dU", "us_over_dU"):
+        np.testing.assert_allclose(ann.profile[col], planar.profile[col], rtol=2e-4, atol=2e-5)
+
+
+def test_mirror_symmetry_of_symmetric_planar_case():
+    res = _solve("planar-couette", "flow.inner_speed=0.5", "flow.outer_speed=-0.5")
+    p = res.profile
+    np.testing.assert_allclose(p["sqrtT_over_dU"], p["sqrtT_over_dU"][::-1], rtol=1e-8)
+    np.testing.assert_allclose(p["nu"], p["nu"][::-1], rtol=1e-8)
+    np.testing.assert_allclose(p["us_over_dU"], -p["us_over_dU"][::-1], atol=1e-9)
+
+
+def test_gas_off_equals_large_stokes_limit():
+    dry = _solve("microgravity-cell", "flow.stokes=inf")
+    wet = _solve("microgravity-cell", "flow.stokes=1e9", "effects.gas_momentum=true")
+    for col in ("nu", "sqrtT_over_dU", "us_over_dU"):
+        np.testing.assert_allclose(wet.profile[col], dry.profile[col], rtol=1e-6, atol=1e-9)
+
+
+def test_gas_lowers_temperature():
+    dry = _solve("microgravity-cell", "flow.stokes=inf").profile["sqrtT_over_dU"]
+    wet = _solve("microgravity-cell", "flow.stokes=20").profile["sqrtT_over_dU"]
+    assert np.all(wet < dry)
+
+
+def _jaxpr_text(*overrides):
+    scene = load_scene("microgravity-cell", ["geometry.cells=8", *overrides])
+    model, params = model_from_scene(scene), params_from_scene(scene)
+    fn = make_residual(model)
+    Y0, z0 = initial_guess(model, params)
+    return str(jax.make_jaxpr(fn)(Y0, z0, params))
+
+
+def test_dry_scene_traces_no_gas_term():
+    assert "gas_" in _jaxpr_text("effects.gas_momentum=true", "effects.slip_production=true")
+    dry = _jaxpr_text("flow.stokes=inf")
+    assert "gas_" not in dry
+    assert "collisional_dissipation" in dry
+
+
+def test_gas_momentum_keeps_drag_slip_small_away_from_walls():
+    res = _solve("microgravity-cell", "effects.gas_momentum=true", cells=64)
+    p = res.profile
+    r = p["r_over_d"]
+    slip = np.abs(p["ug_over_dU"] - p["us_over_dU"])
+    interior = (r > r[0] + 1.5) & (r < r[-1] - 1.5)
+    assert slip[interior].max() < slip.max()
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["flow.nu_mean=0.02"],
+        ["flow.nu_mean=0.58"],
+        ["material.e=0.999", "material.mu_f=0.0"],
+        ["flow.stokes=1"],
+        ["flow.stokes=1e4"],
+        ["bumps.gap=0.0", "bumps.mu=0.0", "bumps.e=0.99"],
+    ],
+)
+def test_hard_cases_converge_or_fail_cleanly(overrides):
+    scene = load_scene("microgravity-cell", ["geometry.cells=48", *overrides])
+    res = solve_scene(scene)
+    if res.converged:
+        for v in res.profile.values():
+            assert np.all(np.isfinite(v))
+    else:
+        assert res.failure["dominant_equation"]
+        assert np.all(np.isfinite(res.failure["residual_history"]))
