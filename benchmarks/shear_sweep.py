@@ -74,9 +74,16 @@ def run(n=1000, repeats=5, nu=0.3, e=0.95, mu_f=0.1):
     c_sens = time.perf_counter() - t0
     r_sens, _ = _timed(lambda: sens(batch), repeats)
 
+    t0 = time.perf_counter()
+    pub = S.simple_shear_temperature(nu, e, mu_f, stokes).t_over_dgamma2.block_until_ready()
+    f_pub = time.perf_counter() - t0
+    r_pub, _ = _timed(lambda: S.simple_shear_temperature(nu, e, mu_f, stokes).t_over_dgamma2,
+                      repeats)
+    diff_pub = float(np.max(np.abs(np.asarray(pub) / np.asarray(loop_t) - 1)))
+
     diff = float(np.max(np.abs(np.asarray(sol.t_over_dgamma2) / np.asarray(loop_t) - 1)))
     return dict(n=n, nu=nu, e=e, mu_f=mu_f, c_vmap=c_vmap, r_vmap=r_vmap, c_loop=c_loop,
-                r_loop=r_loop, c_sens=c_sens, r_sens=r_sens, max_rel_diff=diff,
+                r_loop=r_loop, f_pub=f_pub, r_pub=r_pub, diff_pub=diff_pub, c_sens=c_sens, r_sens=r_sens, max_rel_diff=diff,
                 converged=int(np.asarray(sol.converged).sum()),
                 steps=int(np.asarray(sol.num_steps).max()),
                 dtype=str(sol.t_over_dgamma2.dtype))
@@ -97,7 +104,9 @@ def report(res) -> str:
         f"e = {res['e']}, mu_f = {res['mu_f']} (CS g0, Jenkins-Richman, first-order e_eff, "
         "eps_m = 0.01)",
         f"- converged {res['converged']}/{res['n']}, at most {res['steps']} Newton steps; "
-        f"max relative difference vmap vs loop {res['max_rel_diff']:.1e}",
+        f"max relative difference vmap vs loop {res['max_rel_diff']:.1e} (public chunked "
+        f"entry vs loop {res['diff_pub']:.1e})",
+        f"- load average during the run (1 min): {os.getloadavg()[0]:.1f}",
         "",
         "| variant | compile [s] | run [s] | run per point [us] |",
         "| --- | ---: | ---: | ---: |",
@@ -108,10 +117,14 @@ def report(res) -> str:
                        ("jit+vmap of grad ln T (all 10 parameters)", res["c_sens"],
                         res["r_sens"])):
         lines.append(f"| {name} | {c:.3f} | {r:.4f} | {1e6 * r / n:.1f} |")
+    lines.append(f"| `simple_shear_temperature` (chunks of {S.CHUNK}, first call / warm) | "
+                 f"{res['f_pub'] - res['r_pub']:.3f} | {res['r_pub']:.4f} | "
+                 f"{1e6 * res['r_pub'] / n:.1f} |")
     lines += [
         "",
         f"Run-time ratio loop / vmap: {res['r_loop'] / res['r_vmap']:.0f}x. Compile times are "
-        "ahead-of-time (`lower().compile()`); run times are medians after compilation.",
+        "ahead-of-time (`lower().compile()`); run times are medians after compilation. The public entry's compile column is its "
+        "first call minus a warm call (it also traced and compiled the chunked program).",
         "",
     ]
     return "\n".join(lines)

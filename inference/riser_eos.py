@@ -18,15 +18,21 @@ With y_i = P_i/(ρ_s ε_i θ_i) and multiplicative errors, to first order
     residual_i = (y_i − f(ε_i; p) − β_i(p_w)) / s_i(p_w).
 
 β_i is the second-order mean of y_i − f(ε_i) at the true parameters (E[1/(1+u)] = 1 + r² for
-a Gaussian relative error u, and the curvature of f); without it the fit of a, b is biased by
-about one standard error at 200 points with P2's error levels.
+a Gaussian relative error u, and the curvature of f).
 
 The variance is evaluated at the model (not at the noisy y_i, which would bias the fit low)
-with parameters p_w held fixed during one Gauss–Newton solve; p_w is then updated and the solve
-repeated (iteratively reweighted least squares) until p stops changing. Each solve is
-``optimistix.least_squares`` with Levenberg–Marquardt, all derivatives by jax. The covariance is
-the inverse Gauss–Newton Hessian (JᵀJ)⁻¹ at the solution (not rescaled by χ²/ν unless asked:
-P2's error levels are taken as known; ``chi2_per_dof`` says how well they describe the data).
+with parameters p_w held fixed during one solve; p_w is then updated and the solve repeated
+(iteratively reweighted least squares) until p stops changing. Even so, the effective-variance
+estimator stays biased by the errors in ε (the regressors ε_i, ε_i² are correlated with the
+error): about 0.1 standard error per √point, i.e. ≈ 1.5 σ in a, b at 200 synthetic points.
+The default is therefore ``method="odr"``: a log-space orthogonal-distance fit (functional
+maximum likelihood) with the true ε_i as latent unknowns, started from the effective-variance
+fit; in tests its pulls are centred at 0 with unit spread. Every solve is a small
+Levenberg–Marquardt (:func:`levenberg_marquardt`) on jitted residuals with ``jax.jacfwd``
+Jacobians (optimistix's LM reaches the same minimum but compiles for seconds per
+configuration, which dominated the run time). The covariance is the inverse Gauss–Newton
+Hessian (JᵀJ)⁻¹ at the solution (the parameter block of it for ODR; not rescaled by χ²/ν unless
+asked: P2's error levels are taken as known; ``chi2_per_dof`` says how well they fit).
 Derived quantities carry delta-method errors: the dilute limit c0 (P2 Eq. 14: 1 within 3 %) and
 the cohesive share at ε = 0.25, (a ε + b ε²) relative to the ideal pressure ρ_s ε θ (P2's
 conclusions: about 70 %).
@@ -44,7 +50,6 @@ from dataclasses import asdict, dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 from gasgrain.riser import _closures
 from gasgrain.riser.data import REL_ERRORS, RHO_S_DEFAULT
@@ -151,13 +156,12 @@ def _arrays(data: EOSData, fixed_all: dict):
 def _residual_fn(free, fixed_names, g0):
     """A jitted residual ``fn(y, (p_w, arrays))`` per static configuration (cached)."""
 
-    @jax.jit
     def fn(y, args):
         p_w, (eps, theta, P, re, rt, rp, fixed_vals) = args
         data = EOSData(eps, theta, P, re, rt, rp)
         return residuals(y, p_w, data, free, dict(zip(fixed_names, fixed_vals)), g0)
 
-    return fn
+    return jax.jit(lambda y, args: (fn(y, args), jax.jacfwd(fn)(y, args)))
 
 
 @dataclass(frozen=True)
@@ -209,6 +213,39 @@ def _derived(values, free, cov):
         gvec = np.asarray(jax.grad(fn)(x))
         out[key] = {"value": float(fn(x)), "stderr": float(np.sqrt(max(gvec @ cov @ gvec, 0.0)))}
     return out
+
+
+def levenberg_marquardt(fun_and_jac, x0, *, rtol=1e-10, max_steps=200):
+    """Minimise ½|r(x)|² by Levenberg–Marquardt (Marquardt 1963, diagonal scaling).
+
+    ``fun_and_jac(x) -> (r, J)`` (here: a jitted jax residual and its ``jax.jacfwd``). Each step
+    solves the damped Gauss–Newton system [J; √λ D] dx = [−r; 0] by least squares; λ shrinks on
+    success and grows on failure. Stops when the step is below ``rtol`` (relative) or the cost
+    stops decreasing. Returns ``(x, converged)``. Small dense problems only (n ≲ a few hundred).
+    """
+    x = np.asarray(x0, dtype=float)
+    r, J = (np.asarray(v) for v in fun_and_jac(x))
+    cost = float(r @ r)
+    lam = 1e-3
+    for _ in range(max_steps):
+        d = np.sqrt(np.maximum(np.sum(J * J, axis=0), 1e-12))
+        A = np.vstack([J, np.sqrt(lam) * np.diag(d)])
+        dx = np.linalg.lstsq(A, np.concatenate([-r, np.zeros(x.size)]), rcond=None)[0]
+        x_new = x + dx
+        r_new, J_new = (np.asarray(v) for v in fun_and_jac(x_new))
+        cost_new = float(r_new @ r_new)
+        if np.isfinite(cost_new) and cost_new <= cost:
+            small = np.max(np.abs(dx)) <= rtol * (1.0 + np.max(np.abs(x)))
+            flat = cost - cost_new <= 1e-15 * max(cost, 1e-300)
+            x, r, J, cost = x_new, r_new, J_new, cost_new
+            lam = max(lam / 3.0, 1e-12)
+            if small or flat:
+                return x, True
+        else:
+            lam *= 4.0
+            if lam > 1e12:
+                return x, False
+    return x, False
 
 
 def fit_eos(
@@ -266,36 +303,27 @@ def fit_eos(
     p = _pack(start, free)
 
     arrays = _arrays(data, fixed_all)
-    core = _residual_fn(free, tuple(sorted(fixed_all)), g0)
-
-    def fn(y, p_w):
-        return core(y, (p_w, arrays))
-
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=1e-12)
+    ev = _residual_fn(free, tuple(sorted(fixed_all)), g0)
+    p = np.asarray(p)
     converged = False
     k = 0
     for k in range(1, max_reweight + 1):
-        sol = optx.least_squares(core, solver, p, args=(p, arrays), max_steps=200, throw=False)
-        new = sol.value
-        step = float(jnp.max(jnp.abs(new - p)))
+        args = (jnp.asarray(p), arrays)
+        new, ok = levenberg_marquardt(lambda y: ev(jnp.asarray(y), args), p, rtol=rtol)
+        step = float(np.max(np.abs(new - p)))
         p = new
-        if step < 1e-9 * (1.0 + float(jnp.max(jnp.abs(p)))):
-            converged = bool(sol.result == optx.RESULTS.successful)
+        if step < 1e-9 * (1.0 + float(np.max(np.abs(p)))):
+            converged = ok
             break
-
     if method == "odr":
         odr = _odr_fn(free, tuple(sorted(fixed_all)), g0)
-        q0 = jnp.concatenate([p, jnp.log(jnp.asarray(data.eps))])
-        sol = optx.least_squares(odr, solver, q0, args=arrays, max_steps=400, throw=False)
-        q = sol.value
-        converged = bool(sol.result == optx.RESULTS.successful)
-        J = np.asarray(jax.jacfwd(lambda y: odr(y, arrays))(q))
-        r = np.asarray(odr(q, arrays))
+        q0 = np.concatenate([p, np.log(data.eps)])
+        q, converged = levenberg_marquardt(lambda y: odr(jnp.asarray(y), arrays), q0, rtol=rtol)
+        r, J = (np.asarray(v) for v in odr(jnp.asarray(q), arrays))
         p = q[: len(free)]
         cov_scaled = np.linalg.pinv(J.T @ J)[: len(free), : len(free)]
     else:
-        J = np.asarray(jax.jacfwd(lambda y: fn(y, p))(p))
-        r = np.asarray(fn(p, p))
+        r, J = (np.asarray(v) for v in ev(jnp.asarray(p), (jnp.asarray(p), arrays)))
         cov_scaled = np.linalg.pinv(J.T @ J)
     chi2 = float(r @ r)
     scale = np.asarray([_SCALE[n] for n in free])
@@ -357,10 +385,18 @@ def residuals_odr(q, data: EOSData, free, fixed, g0="cs"):
 
 @functools.lru_cache(maxsize=None)
 def _odr_fn(free, fixed_names, g0):
-    @jax.jit
     def fn(q, args):
         (eps, theta, P, re, rt, rp, fixed_vals) = args
         data = EOSData(eps, theta, P, re, rt, rp)
         return residuals_odr(q, data, free, dict(zip(fixed_names, fixed_vals)), g0)
 
-    return fn
+    return jax.jit(lambda q, args: (fn(q, args), jax.jacfwd(fn)(q, args)))
+
+
+def chi2_at(data: EOSData, values: dict | None = None, g0: str = "cs") -> float:
+    """Effective-variance χ² of the data at given parameters (default: P2's published ones)."""
+    vals = DEFAULTS | (values or {})
+    free = ("a", "b")
+    fixed = {k: float(v) for k, v in vals.items() if k not in free}
+    p = _pack(vals, free)
+    return float(objective(p, p, data, free, fixed, g0))

@@ -40,6 +40,7 @@ COHESION_COEFFS = (0.73, 8.957)
 NEWTON_ITERATIONS = 30
 
 
+@jax.jit
 def cohesive_pressure_ratio(eps, a=COHESION_COEFFS[0], b=COHESION_COEFFS[1]):
     r"""Cohesive pressure relative to the ideal pressure, $-P_{coh}/(\rho_s\epsilon\theta) = a\epsilon + b\epsilon^2$.
 
@@ -55,6 +56,7 @@ def cohesive_pressure_ratio(eps, a=COHESION_COEFFS[0], b=COHESION_COEFFS[1]):
     return eps * (a + b * eps)
 
 
+@jax.jit
 def gidaspow_huilin_compressibility(eps, g0, e=0.999, a=COHESION_COEFFS[0],
                                     b=COHESION_COEFFS[1]):
     r"""Compressibility $P/(\rho_s\epsilon\theta)$ of FCC particles, P2 Eq. 22 [-].
@@ -106,7 +108,8 @@ def _solve(kt, p, T, e, rho_s):
     log_y = jnp.log(y)
     # Bracket from 1 <= Z(nu) <= Z(hi): nu* in [y / Z(hi), min(y, nu_top)].
     hi = jnp.minimum(y, nu_top)
-    lo = y / (_reduced_pressure(kt, hi, e) / hi)
+    # (in logs: XLA may rewrite y / (f / hi) as y * hi / f, which underflows for y ~ 1e-300)
+    lo = jnp.exp(log_y - (jnp.log(_reduced_pressure(kt, hi, e)) - jnp.log(hi)))
 
     def h_and_slope(nu):
         f, df = jax.jvp(lambda n: _reduced_pressure(kt, n, e), (nu,), (jnp.ones_like(nu),))
@@ -117,7 +120,7 @@ def _solve(kt, p, T, e, rho_s):
         # can then be approached to round-off in few steps (nu* ~ 1e-300 or nu_p - nu* ~ 1e-9).
         dense = lo > 0.5 * nu_p
         return jnp.where(dense, nu_p - jnp.sqrt(nu_p - lo) * jnp.sqrt(nu_p - hi),
-                         jnp.sqrt(lo) * jnp.sqrt(hi))
+                         jnp.exp(0.5 * (jnp.log(lo) + jnp.log(hi))))
 
     def body(_, state):
         nu, lo, hi = state
@@ -133,16 +136,21 @@ def _solve(kt, p, T, e, rho_s):
     return nu, inside
 
 
+# Compiled once per (kt, shape, dtype), so eager calls (and the JVP rule below) hit the cache;
+# under an outer jit/vmap/grad it is simply inlined.
+_solve_jit = jax.jit(_solve, static_argnums=0)
+
+
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
 def _invert(kt, p, T, e, rho_s):
-    return _solve(kt, p, T, e, rho_s)[0]
+    return _solve_jit(kt, p, T, e, rho_s)[0]
 
 
 @_invert.defjvp
 def _invert_jvp(kt, primals, tangents):
     p, T, e, rho_s = primals
     dp, dT, de, drho = tangents
-    nu, inside = _solve(kt, p, T, e, rho_s)
+    nu, inside = _solve_jit(kt, p, T, e, rho_s)
     # Implicit function theorem on F(nu, p, T, e, rho_s) = pressure(nu, T, e, rho_s) - p = 0.
     _, dp_dnu = jax.jvp(lambda n: kt.pressure(n, T, e, rho_s), (nu,), (jnp.ones_like(nu),))
     _, dp_par = jax.jvp(lambda t, ee, r: kt.pressure(nu, t, ee, r), (T, e, rho_s),
@@ -151,6 +159,7 @@ def _invert_jvp(kt, primals, tangents):
     return nu, jnp.where(inside, dnu, 0.0)
 
 
+@functools.partial(jax.jit, static_argnames=('kt',))
 def solid_fraction_from_pressure(p, T, kt=None, e=1.0, rho_s=1.0):
     r"""Solid fraction $\nu$ with ``kt.pressure(nu, T, e, rho_s) = p``, for $\nu$ in [0, packing].
 

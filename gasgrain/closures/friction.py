@@ -21,8 +21,10 @@ References
 
 from __future__ import annotations
 
+import functools
 import math
 
+import jax
 import jax.numpy as jnp
 
 from ._safe import as_float
@@ -33,6 +35,7 @@ __all__ = ["effective_restitution", "FRICTION_FORMS"]
 FRICTION_FORMS = ("first_order", "exp_fit")
 
 
+@functools.partial(jax.jit, static_argnames=('form',))
 def effective_restitution(e, mu_f, form="first_order"):
     r"""Effective normal restitution of frictional spheres [-].
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 from ._safe import as_float
@@ -37,6 +38,7 @@ __all__ = ["pressure", "shear_viscosity", "bulk_viscosity", "conductivity"]
 _SQRT_PI = math.sqrt(math.pi)
 
 
+@jax.jit
 def pressure(nu, T, g0, e, rho_s=1.0):
     r"""Solids pressure $p = \rho_s\nu T[1 + 2(1 + e)\nu g_0]$ [Pa] (P2 Eq. 4).
 
@@ -62,6 +64,7 @@ def pressure(nu, T, g0, e, rho_s=1.0):
     return rho_s * nu * T * (1.0 + 2.0 * (1.0 + e) * nu * g0)
 
 
+@jax.jit
 def shear_viscosity(nu, T, g0, e, rho_s=1.0, d=1.0):
     r"""Shear viscosity of Gidaspow (1994), P2 Eq. 7 [Pa s].
 
@@ -91,6 +94,7 @@ def shear_viscosity(nu, T, g0, e, rho_s=1.0, d=1.0):
     return rho_s * d * sqrt_t * (kin + col)
 
 
+@jax.jit
 def bulk_viscosity(nu, T, g0, e, rho_s=1.0, d=1.0):
     r"""Bulk viscosity $\lambda = \tfrac43\nu^2\rho_s d g_0(1 + e)\sqrt{T/\pi}$ [Pa s].
 
@@ -105,6 +109,7 @@ def bulk_viscosity(nu, T, g0, e, rho_s=1.0, d=1.0):
     return (4.0 / 3.0) * nu * nu * rho_s * d * g0 * (1.0 + e) * jnp.sqrt(T) / _SQRT_PI
 
 
+@jax.jit
 def conductivity(nu, T, g0, e, rho_s=1.0, d=1.0):
     r"""Conductivity of fluctuation energy of Gidaspow (1994) [kg/(m s)].
 

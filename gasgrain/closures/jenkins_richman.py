@@ -32,8 +32,10 @@ References
 
 from __future__ import annotations
 
+import functools
 import math
 
+import jax
 import jax.numpy as jnp
 
 from ._safe import as_float
@@ -52,6 +54,7 @@ _SQRT_PI = math.sqrt(math.pi)
 DISSIPATION_FORMS = ("jenkins_richman", "lun")
 
 
+@jax.jit
 def pressure(nu, T, g0, rho_s=1.0):
     r"""Solids pressure $p = \rho_s \nu T (1 + 4\nu g_0)$ [Pa] (JR85; P1 Eq. 2).
 
@@ -92,6 +95,7 @@ def _nu_g_m(nu, g0):
             + (25.0 * math.pi / 512.0) / g0)
 
 
+@jax.jit
 def shear_viscosity(nu, T, g0, rho_s=1.0, d=1.0):
     r"""Shear viscosity $\mu = \frac{8J}{5\sqrt\pi}\rho_s d \nu G T^{1/2}$ [Pa s] (P1 Eq. 3).
 
@@ -119,6 +123,7 @@ def shear_viscosity(nu, T, g0, rho_s=1.0, d=1.0):
     return (8.0 / (5.0 * _SQRT_PI)) * rho_s * d * _nu_g_j(nu, g0) * jnp.sqrt(T)
 
 
+@jax.jit
 def bulk_viscosity(nu, T, g0, rho_s=1.0, d=1.0):
     r"""Bulk viscosity $\lambda = \frac{8}{3\sqrt\pi}\rho_s d \nu^2 g_0 T^{1/2}$ [Pa s] (P1 Eq. 3).
 
@@ -134,6 +139,7 @@ def bulk_viscosity(nu, T, g0, rho_s=1.0, d=1.0):
     return (8.0 / (3.0 * _SQRT_PI)) * rho_s * d * nu * nu * g0 * jnp.sqrt(T)
 
 
+@jax.jit
 def conductivity(nu, T, g0, rho_s=1.0, d=1.0):
     r"""Conductivity $\kappa = \frac{4M}{\sqrt\pi}\rho_s d \nu G T^{1/2}$ [kg/(m s)] (P1 Eq. 4).
 
@@ -155,6 +161,7 @@ def conductivity(nu, T, g0, rho_s=1.0, d=1.0):
     return (4.0 / _SQRT_PI) * rho_s * d * _nu_g_m(nu, g0) * jnp.sqrt(T)
 
 
+@functools.partial(jax.jit, static_argnames=('form',))
 def collisional_dissipation(nu, T, g0, e, rho_s=1.0, d=1.0, form="jenkins_richman"):
     r"""Collisional rate of dissipation of fluctuation energy $\Gamma_c$ [W/m³] (P1 Eq. 5).
 

@@ -25,6 +25,9 @@ References
 
 from __future__ import annotations
 
+import functools
+
+import jax
 import jax.numpy as jnp
 
 from ._safe import as_float, clip_below, safe_sqrt, safe_xlogx
@@ -45,6 +48,7 @@ NU_SWITCH = 0.4
 BLENDS = ("tanh", "mfix", "none")
 
 
+@jax.jit
 def r_drag_dilute(nu):
     r"""Dilute branch $R_{\mathrm{drag}}^{<}(\nu)$ [-] of Koch & Sangani (1999), fitted for $\nu < 0.4$.
 
@@ -62,6 +66,7 @@ def r_drag_dilute(nu):
     return num / den
 
 
+@jax.jit
 def r_drag_dense(nu):
     r"""Dense branch $R_{\mathrm{drag}}^{>} = 10\nu/(1 - \nu)^3$ [-], fitted for $\nu \ge 0.4$.
 
@@ -76,6 +81,7 @@ def r_drag_dense(nu):
     return 10.0 * nu / (1.0 - nu) ** 3
 
 
+@functools.partial(jax.jit, static_argnames=('blend',))
 def r_drag(nu, *, blend="tanh", width=0.01):
     r"""Koch-Sangani drag correction $R_{\mathrm{drag}}(\nu)$ [-], blended across $\nu = 0.4$.
 
@@ -122,7 +128,8 @@ def r_drag(nu, *, blend="tanh", width=0.01):
     return (1.0 - w) * lo + w * hi
 
 
-def drag_coefficient(nu, mu_g, d=1.0, **r_drag_options):
+@functools.partial(jax.jit, static_argnames=('blend',))
+def drag_coefficient(nu, mu_g, d=1.0, *, blend="tanh", width=0.01):
     r"""Interphase drag coefficient $\beta = 18\mu_g\nu(1 - \nu)^2R_{\mathrm{drag}}(\nu)/d^2$ [kg/(m³ s)].
 
     The drag force per unit volume on the solids is $\beta(u_g - u_s)$. PHYSICS.md §4.2 [R].
@@ -137,8 +144,8 @@ def drag_coefficient(nu, mu_g, d=1.0, **r_drag_options):
         Gas viscosity [Pa s].
     d : array_like
         Diameter [m].
-    **r_drag_options
-        ``blend``, ``width`` of :func:`r_drag`.
+    blend, width
+        Options of :func:`r_drag` (``blend`` is static).
 
     Examples
     --------
@@ -146,9 +153,10 @@ def drag_coefficient(nu, mu_g, d=1.0, **r_drag_options):
     0.0
     """
     nu = as_float(nu)
-    return 18.0 * mu_g * nu * (1.0 - nu) ** 2 * r_drag(nu, **r_drag_options) / (d * d)
+    return 18.0 * mu_g * nu * (1.0 - nu) ** 2 * r_drag(nu, blend=blend, width=width) / (d * d)
 
 
+@jax.jit
 def slip_production(nu, T, slip, g0, mu_g, rho_s=1.0, d=1.0):
     r"""Production of fluctuation energy by mean gas-solid slip [W/m³] (Koch & Sangani 1999).
 
@@ -182,5 +190,5 @@ def slip_production(nu, T, slip, g0, mu_g, rho_s=1.0, d=1.0):
     """
     nu, T, slip = as_float(nu), as_float(T), as_float(slip)
     t_floor = jnp.finfo(T.dtype).tiny
-    sqrt_pi_t = jnp.sqrt(jnp.pi * jnp.maximum(T, t_floor))
+    sqrt_pi_t = jnp.sqrt(jnp.pi * jnp.where(T > t_floor, T, t_floor))  # double-where safe
     return 81.0 * nu * mu_g**2 * slip * slip / (g0 * d**3 * rho_s * sqrt_pi_t)

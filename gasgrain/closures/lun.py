@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 from ._safe import as_float
@@ -46,6 +47,7 @@ __all__ = [
 _SQRT_PI = math.sqrt(math.pi)
 
 
+@jax.jit
 def pressure(nu, T, g0, e, rho_s=1.0):
     r"""Solids pressure $p = \rho_s\nu T(1 + 2(1 + e)\nu g_0)$ [Pa] (Lun et al. 1984).
 
@@ -79,6 +81,7 @@ def _mu_b(nu, T, g0, rho_s, d):
     return (256.0 / (5.0 * math.pi)) * _mu_star(T, rho_s, d) * nu * nu * g0
 
 
+@jax.jit
 def shear_viscosity(nu, T, g0, e, rho_s=1.0, d=1.0, alpha=1.0):
     r"""Shear viscosity of Lun et al. (1984) [Pa s], with the factor $(2 + \alpha)/3$.
 
@@ -110,6 +113,7 @@ def shear_viscosity(nu, T, g0, e, rho_s=1.0, d=1.0, alpha=1.0):
     return (2.0 + alpha) / 3.0 * (kin + 0.6 * eta * _mu_b(nu, T, g0, rho_s, d))
 
 
+@jax.jit
 def bulk_viscosity(nu, T, g0, e, rho_s=1.0, d=1.0):
     r"""Bulk viscosity $\lambda = \eta\mu_b = \frac{8}{3\sqrt\pi}\eta\rho_s d\nu^2 g_0 T^{1/2}$ [Pa s].
 
@@ -124,6 +128,7 @@ def bulk_viscosity(nu, T, g0, e, rho_s=1.0, d=1.0):
     return 0.5 * (1.0 + e) * _mu_b(nu, T, g0, rho_s, d)
 
 
+@jax.jit
 def conductivity(nu, T, g0, e, rho_s=1.0, d=1.0):
     r"""Conductivity of fluctuation energy of Lun et al. (1984) [kg/(m s)].
 
@@ -149,6 +154,7 @@ def conductivity(nu, T, g0, e, rho_s=1.0, d=1.0):
     return k_star / g0 * bracket
 
 
+@jax.jit
 def collisional_dissipation(nu, T, g0, e, rho_s=1.0, d=1.0):
     r"""$\Gamma_c = \frac{12}{\sqrt\pi}(1 - e^2)\rho_s\nu^2 g_0 T^{3/2}/d$ [W/m³] (Lun et al. 1984).
 

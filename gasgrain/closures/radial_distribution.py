@@ -16,6 +16,9 @@ packing fraction used as its dense limit (validation, clipping in
 
 from __future__ import annotations
 
+import functools
+
+import jax
 import jax.numpy as jnp
 
 from ._safe import clip_below, safe_cbrt_pos
@@ -36,6 +39,7 @@ __all__ = [
 RANDOM_CLOSE_PACKING = 0.64
 
 
+@jax.jit
 def carnahan_starling(nu):
     r"""Carnahan-Starling radial distribution at contact [1]_ (P1; P2 Eq. 15).
 
@@ -72,6 +76,7 @@ def carnahan_starling(nu):
     return (1.0 - 0.5 * nu) / (1.0 - nu) ** 3
 
 
+@jax.jit
 def bagnold(nu, nu_max=0.636):
     r"""Bagnold's radial distribution at contact (P2 Eq. 6).
 
@@ -111,6 +116,7 @@ def bagnold(nu, nu_max=0.636):
     return 1.0 / (1.0 - safe_cbrt_pos(nu / nu_max))
 
 
+@jax.jit
 def lun_savage(nu, nu_max=0.64):
     r"""Lun-Savage radial distribution at contact [1]_.
 
@@ -146,6 +152,7 @@ def lun_savage(nu, nu_max=0.64):
     return (1.0 - nu / nu_max) ** (-2.5 * nu_max)
 
 
+@jax.jit
 def ma_ahmadi(nu, nu_max=0.64356):
     r"""Ma-Ahmadi radial distribution at contact [1]_.
 
@@ -184,6 +191,7 @@ def ma_ahmadi(nu, nu_max=0.64356):
     return num / (1.0 - (nu / nu_max) ** 3) ** 0.678021
 
 
+@functools.partial(jax.jit, static_argnames=('smoothing',))
 def torquato(nu, nu_f=0.49, nu_c=0.64, smoothing=0.005):
     r"""Torquato's radial distribution at contact [1]_, with an optional smoothed kink.
 

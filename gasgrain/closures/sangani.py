@@ -33,7 +33,10 @@ References
 
 from __future__ import annotations
 
+import functools
 import math
+
+import jax
 
 from ._safe import as_float, safe_sqrt, safe_xlogx
 
@@ -59,6 +62,7 @@ LOG_EPS_M_DEFAULT = math.log(0.01)
 GAP_SCALES = ("diameter", "radius")
 
 
+@jax.jit
 def k1(nu, coeffs=K1_COEFFS):
     r"""Sangani et al.'s fitted function $k_1(\nu) = c_0(1 + c_1\nu + c_2\nu^2 + c_3\nu^3)$ [-].
 
@@ -80,6 +84,7 @@ def k1(nu, coeffs=K1_COEFFS):
     return c0 * (1.0 + nu * (c1 + nu * (c2 + nu * c3)))
 
 
+@jax.jit
 def r_diss(nu, g0, *, k1_coeffs=K1_COEFFS, log_eps_m=LOG_EPS_M_DEFAULT, rdiss_scale=1.0):
     r"""Dimensionless viscous dissipation $R_{\mathrm{diss}}(\nu)$ of Sangani et al. (1996).
 
@@ -116,6 +121,7 @@ def r_diss(nu, g0, *, k1_coeffs=K1_COEFFS, log_eps_m=LOG_EPS_M_DEFAULT, rdiss_sc
     return rdiss_scale * base
 
 
+@functools.partial(jax.jit, static_argnames=('gap_scale',))
 def lubrication_cutoff(mean_free_path, d, c_sk=1.0, gap_scale="diameter"):
     r"""Lubrication cut-off $\varepsilon_m$ from the gas mean free path (option, [?]).
 
@@ -160,6 +166,7 @@ def lubrication_cutoff(mean_free_path, d, c_sk=1.0, gap_scale="diameter"):
     return c_sk * mean_free_path / length
 
 
+@jax.jit
 def viscous_dissipation(nu, T, r_diss, tau_s, rho_s=1.0):
     r"""Viscous dissipation rate $\Phi_v = 3\rho_s\nu T R_{\mathrm{diss}}/\tau_s$ [W/m³].
 
@@ -188,6 +195,7 @@ def viscous_dissipation(nu, T, r_diss, tau_s, rho_s=1.0):
     return 3.0 * rho_s * nu * T * r_diss / tau_s
 
 
+@jax.jit
 def relaxation_time(rho_s, d, mu_g):
     r"""Viscous relaxation time of a sphere $\tau_s = \rho_s d^2/(18\mu_g)$ [s].
 

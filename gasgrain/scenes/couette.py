@@ -24,14 +24,22 @@ from .. import solver as _solver
 from ..progress import progress_bar
 from .couette_balances import balances
 from .couette_model import CouetteModel, CouetteParams, model_from_scene, params_from_scene
-from .couette_residual import initial_guess, make_residual, residual_parts, wall_speeds
+from .couette_residual import initial_guess, make_residual, ptc_mask, residual_parts, wall_speeds
 
 
 __all__ = ["CouetteResult", "continuation", "observables", "solve_couette", "solve_scene", "steady_state"]
 
 
+PTC_DT0 = 1e-2
+
+
 def _solver_kwargs(model: CouetteModel):
-    return dict(rtol=model.tol, atol=model.tol, max_steps=model.max_steps)
+    """Newton settings: scaled max-norm tolerances and pseudo-transient continuation (SER),
+    which behaves as plain Newton once the residual has fallen (quadratic end game)."""
+    return dict(
+        rtol=model.tol, atol=model.tol, max_steps=model.max_steps,
+        ptc_dt0=PTC_DT0, ptc_mask=ptc_mask(model),
+    )
 
 
 @functools.lru_cache(maxsize=64)
@@ -63,7 +71,7 @@ def steady_state(model: CouetteModel, params: CouetteParams, Y0=None, z0=None):
     fn = make_residual(model)
     if Y0 is None:
         Y0, z0 = initial_guess(model, jax.lax.stop_gradient(params))
-    Y, z, _ = _solver.steady_state(fn, Y0, z0, params, **_solver_kwargs(model))
+    (Y, z), _ = _solver.steady_state(fn, Y0, z0, params, **_solver_kwargs(model))
     return Y, z
 
 
@@ -144,7 +152,7 @@ def _failure_report(model, params, sol, fn) -> dict:
         dominant_location_r_over_d=float(r),
         dominant_is_wall=bool(i in (0, model.grid.n + 1)),
         global_constraint_residual=float(np.abs(np.asarray(F_glob)).max()),
-        result=str(_solver.result_message(sol.result)),
+        result=_solver.RESULTS[sol.result] or "successful",
         suggestions=suggestions,
     )
 
@@ -164,7 +172,7 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
     sol = compiled(params, Y0, z0)
     jax.block_until_ready(sol.Y)
     solve_s = time.perf_counter() - t0
-    converged = bool(sol.result == _solver.RESULTS_SUCCESS)
+    converged = bool(sol.result == _solver.RESULTS.successful)
     St = float(scene.flow.stokes)
     summary = dict(
         scene=getattr(scene, "name", "scene"),
@@ -213,9 +221,9 @@ def continuation(scene, key: str, values, progress: bool = True):
         sc = apply_overrides(scene, [f"{key}={v!r}" if isinstance(v, str) else f"{key}={float(v)!r}"])
         model, params = model_from_scene(sc), params_from_scene(sc)
         sol = solve_couette(model, params, Y, z) if Y is not None and Y.shape[1] == model.n_fields else solve_couette(model, params)
-        if not bool(sol.result == _solver.RESULTS_SUCCESS) and Y is not None:
+        if not bool(sol.result == _solver.RESULTS.successful) and Y is not None:
             sol = solve_couette(model, params)
-        ok = bool(sol.result == _solver.RESULTS_SUCCESS)
+        ok = bool(sol.result == _solver.RESULTS.successful)
         if ok:
             Y, z = sol.Y, sol.z
             prof = {k: np.asarray(v) for k, v in observables(model, params, sol.Y, sol.z).items()}

@@ -67,7 +67,11 @@ class Effects:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class CouetteModel:
-    """Static structure of a 1D Couette-cell problem (not traced)."""
+    """Static structure of a 1D Couette-cell problem (not traced).
+
+    Two models with the same :attr:`key` compile to the same program (compiled solvers are
+    cached on it), so sweeping parameters never recompiles.
+    """
 
     grid: RadialGrid
     kt: KineticTheory
@@ -77,6 +81,20 @@ class CouetteModel:
     tol: float = 1e-10
     max_steps: int = 60
     dtype: str = "float64"
+
+    @property
+    def key(self) -> tuple:
+        g = self.grid
+        return (
+            g.kind, tuple(g.faces.tolist()), self.kt, self.effects, self.theta_b,
+            self.gas_viscosity_model, self.tol, self.max_steps, self.dtype,
+        )
+
+    def __hash__(self):
+        return hash(self.key)
+
+    def __eq__(self, other):
+        return isinstance(other, CouetteModel) and self.key == other.key
 
     @property
     def fields(self) -> tuple[str, ...]:

@@ -176,9 +176,11 @@ def residual_parts(Y, Lam, params: CouetteParams, model: CouetteModel):
     energy_bc = jnp.stack([q[0] - wall["Q"][0], -q[-1] - wall["Q"][1]])
 
     parts = dict(state=s, wall=wall, src=src, sigma=sigma, gamma=gam, q=q)
+    # interior rows carry the sign of a dissipative operator (-(mu u')' ...), so that
+    # pseudo-transient continuation dy/dt = -F is stable
     cols = [
-        jnp.concatenate([mom_bc[:1], mom, mom_bc[1:]]),
-        jnp.concatenate([energy_bc[:1], energy, energy_bc[1:]]),
+        jnp.concatenate([mom_bc[:1], -mom, mom_bc[1:]]),
+        jnp.concatenate([energy_bc[:1], -energy, energy_bc[1:]]),
         radial,
     ]
     if model.effects.gas_momentum:
@@ -188,7 +190,7 @@ def residual_parts(Y, Lam, params: CouetteParams, model: CouetteModel):
             flux_g = wm_f * tau
             gas = (flux_g[1:] - flux_g[:-1]) / dr[1:-1] - drag
             gas_bc = jnp.stack([s.ug[:2].mean() - u_in, s.ug[-2:].mean() - u_out])
-            cols.append(jnp.concatenate([gas_bc[:1], gas, gas_bc[1:]]))
+            cols.append(jnp.concatenate([gas_bc[:1], -gas, gas_bc[1:]]))
             parts["tau"] = tau
     with jax.named_scope("mean_solid_fraction"):
         vol = g.volumes
@@ -236,6 +238,17 @@ def shear_estimate(model: CouetteModel, params: CouetteParams):
     s = (-c + jnp.sqrt(c**2 + 4.0 * a * b)) / (2.0 * b)
     T = (s / model.grid.gap) ** 2
     return T, model.kt.pressure(nu, T, params.e)
+
+
+def ptc_mask(model: CouetteModel):
+    """1 on the interior rows of the differential equations (those that get the pseudo-time
+    shift of pseudo-transient continuation), 0 on wall rows and on the radial balance."""
+    n = model.grid.n
+    col = jnp.ones(n + 2).at[0].set(0.0).at[-1].set(0.0)
+    cols = [col, col, jnp.zeros(n + 2)]
+    if model.effects.gas_momentum:
+        cols.append(col)
+    return jnp.stack(cols, axis=1)
 
 
 def make_residual(model: CouetteModel):

@@ -89,13 +89,23 @@ class ShearParams(eqx.Module):
     log_eps_m: jax.Array
 
 
+def _xp(*trees):
+    """numpy for concrete inputs (no eager JAX dispatch or per-shape compiles), jnp if traced."""
+    leaves = jax.tree_util.tree_leaves(trees)
+    return jnp if any(isinstance(x, jax.core.Tracer) for x in leaves) else np
+
+
 def make_params(nu, e, mu_f=0.0, stokes=math.inf, *, rdiss_scale=1.0, k1_coeffs=_K1,
                 log_eps_m=LOG_EPS_M) -> ShearParams:
-    """Broadcast the operating point to one common shape (k1 gains a trailing axis of 4)."""
-    nu, e, mu_f, stokes, rdiss_scale, log_eps_m = jnp.broadcast_arrays(
-        *(jnp.asarray(v, dtype=float) for v in (nu, e, mu_f, stokes, rdiss_scale, log_eps_m)))
-    k1 = jnp.asarray(k1_coeffs, dtype=float)
-    k1 = jnp.broadcast_to(k1, nu.shape + (4,)) if k1.ndim == 1 else k1
+    """Broadcast the operating point to one common shape (k1 gains a trailing axis of 4).
+
+    Concrete inputs give numpy float64 leaves (valid JAX inputs), traced inputs jnp leaves.
+    """
+    xp = _xp(nu, e, mu_f, stokes, rdiss_scale, k1_coeffs, log_eps_m)
+    nu, e, mu_f, stokes, rdiss_scale, log_eps_m = xp.broadcast_arrays(
+        *(xp.asarray(v, dtype=float) for v in (nu, e, mu_f, stokes, rdiss_scale, log_eps_m)))
+    k1 = xp.asarray(k1_coeffs, dtype=float)
+    k1 = xp.broadcast_to(k1, nu.shape + (4,)) if k1.ndim == 1 else k1
     return ShearParams(nu, e, mu_f, rdiss_scale, stokes, k1, log_eps_m)
 
 
@@ -132,8 +142,8 @@ class SimpleShear(eqx.Module):
     Examples
     --------
     >>> scene = SimpleShear(gas=False)
-    >>> float(scene.solve(make_params(0.4, 0.95)).t_over_dgamma2)  # J/(15(1-e)), §5.1
-    2.039...
+    >>> round(float(scene.solve(make_params(0.4, 0.95)).t_over_dgamma2), 4)  # J/(15(1-e))
+    2.039
     """
 
     kt: Any = eqx.field(static=True, default_factory=KineticTheory)
@@ -250,6 +260,7 @@ def _padded(flat_fn, scene, flat: ShearParams):
     The last chunk is padded with copies of point 0, so one compilation per (function, scene)
     serves sweeps of any length; the Python loop runs once per chunk, never per point.
     """
+    xp = _xp(flat)
     n = flat.nu.shape[0]
     if n == 0:
         raise ValueError("empty batch")
@@ -257,17 +268,16 @@ def _padded(flat_fn, scene, flat: ShearParams):
     idx = np.concatenate([np.arange(n), np.zeros(m - n, dtype=int)])
     outs = [flat_fn(scene, jax.tree_util.tree_map(lambda x, i=idx[k:k + CHUNK]: x[i], flat))
             for k in range(0, m, CHUNK)]
-    out = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *outs) if len(outs) > 1 \
-        else outs[0]
-    return jax.tree_util.tree_map(lambda x: x[:n], out)
+    if xp is np:
+        outs = [jax.tree_util.tree_map(np.asarray, o) for o in outs]
+    return jax.tree_util.tree_map(lambda *xs: xp.concatenate(xs)[:n], *outs)
 
 
 def _gas_mask(stokes):
     """Concrete stokes: numpy mask of the gassy points; traced: None (trace the gas term)."""
-    try:
-        return ~np.isinf(np.asarray(stokes))
-    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+    if isinstance(stokes, jax.core.Tracer):
         return None
+    return ~np.isinf(np.asarray(stokes))
 
 
 def _split_apply(flat_fn, kt, p: ShearParams, **numerics):
@@ -276,14 +286,21 @@ def _split_apply(flat_fn, kt, p: ShearParams, **numerics):
     mask = _gas_mask(flat.stokes)
     if mask is None or mask.all() or not mask.any():
         gas = True if mask is None else bool(mask.all())
-        return _unflat(_padded(flat_fn, SimpleShear(kt, gas, **numerics), flat), shape)
-    idx = {g: np.nonzero(mask == g)[0] for g in (True, False)}
-    parts = {g: _padded(flat_fn, SimpleShear(kt, g, **numerics),
-                        jax.tree_util.tree_map(lambda x, i=i: x[i], flat)) for g, i in idx.items()}
-    order = np.argsort(np.concatenate([idx[True], idx[False]]))
-    out = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b])[order],
-                                 parts[True], parts[False])
-    return _unflat(out, shape)
+        out = _padded(flat_fn, SimpleShear(kt, gas, **numerics), flat)
+    else:
+        idx = {g: np.nonzero(mask == g)[0] for g in (True, False)}
+        parts = {g: _padded(flat_fn, SimpleShear(kt, g, **numerics),
+                            jax.tree_util.tree_map(lambda x, i=i: x[i], flat))
+                 for g, i in idx.items()}
+        order = np.argsort(np.concatenate([idx[True], idx[False]]))
+        out = jax.tree_util.tree_map(lambda a, b: np.concatenate([a, b])[order],
+                                     parts[True], parts[False])
+    return _public(_unflat(out, shape))
+
+
+def _public(tree):
+    """Results as JAX arrays (a device put of the numpy results; no compile)."""
+    return jax.tree_util.tree_map(jnp.asarray, tree)
 
 
 def simple_shear_temperature(nu, e, mu_f=0.0, stokes=math.inf, *, kt=None, rdiss_scale=1.0,
@@ -350,7 +367,7 @@ def limiting_stokes(nu, e, mu_f=0.0, *, kt=None, rdiss_scale=1.0, k1_coeffs=_K1,
                     log_eps_m=log_eps_m)
     flat, shape = _flat(p)
     out = _padded(_limit_flat, SimpleShear(kt, True, **numerics), flat)
-    return tuple(x.reshape(shape) for x in out)
+    return tuple(_public(x.reshape(shape)) for x in out)
 
 
 def granular_temperature(nu, e, mu_f=0.0, *, d, gamma_dot, tau_s=math.inf, **kwargs):
@@ -364,6 +381,7 @@ def granular_temperature(nu, e, mu_f=0.0, *, d, gamma_dot, tau_s=math.inf, **kwa
     d : sphere diameter [m]. gamma_dot : shear rate [1/s].
     tau_s : viscous relaxation time ρ_s d²/(18 μ_g) [s]; ``inf`` = dry.
     """
-    st = jnp.asarray(tau_s, dtype=float) * gamma_dot
+    xp = _xp(tau_s, gamma_dot, d)
+    st = xp.asarray(tau_s, dtype=float) * gamma_dot
     sol = simple_shear_temperature(nu, e, mu_f, st, **kwargs)
-    return (jnp.asarray(d, dtype=float) * gamma_dot) ** 2 * sol.t_over_dgamma2
+    return (xp.asarray(d, dtype=float) * gamma_dot) ** 2 * sol.t_over_dgamma2

@@ -88,6 +88,7 @@ class BlockTridiagonalLU(eqx.Module):
     G: Float[Array, "n m m"]
     lower: Float[Array, "n m m"]
 
+    @eqx.filter_jit
     def solve(self, b: Float[Array, "n m *r"]) -> Float[Array, "n m *r"]:
         """Solve ``A x = b`` for ``b`` of shape ``(n, m)`` or ``(n, m, r)``."""
         n, m, _ = self.lu.shape
@@ -110,6 +111,7 @@ class BlockTridiagonalLU(eqx.Module):
         _, X = jax.lax.scan(bwd, jnp.zeros_like(B[0]), (self.G, Yf), reverse=True)
         return X[..., 0] if squeeze else X
 
+    @eqx.filter_jit
     def solve_transpose(self, b: Float[Array, "n m *r"]) -> Float[Array, "n m *r"]:
         """Solve ``A^T x = b`` with the same factors, ``b`` of shape ``(n, m)`` or ``(n, m, r)``."""
         n, m, _ = self.lu.shape
@@ -133,6 +135,7 @@ class BlockTridiagonalLU(eqx.Module):
         return X[..., 0] if squeeze else X
 
 
+@eqx.filter_jit
 def factor_block_tridiagonal(
     lower: Float[Array, "n-1 m m"],
     diag: Float[Array, "n m m"],
@@ -195,6 +198,7 @@ class BorderedLU(eqx.Module):
     col: Float[Array, "n m k"]
     row: Float[Array, "k n m"]
 
+    @eqx.filter_jit
     def solve(self, b_loc: Float[Array, "n m"], b_glob: Float[Array, " k"]) -> tuple[Array, Array]:
         """Solve ``J (x, z) = (b_loc, b_glob)``; returns ``(x, z)`` of shapes ``(n, m)``, ``(k,)``."""
         y = self.tri.solve(b_loc)
@@ -203,6 +207,7 @@ class BorderedLU(eqx.Module):
         z = jsl.lu_solve((self.S_lu, self.S_piv), b_glob - jnp.einsum("kia,ia->k", self.row, y))
         return y - jnp.einsum("iak,k->ia", self.X, z), z
 
+    @eqx.filter_jit
     def solve_transpose(
         self, b_loc: Float[Array, "n m"], b_glob: Float[Array, " k"]
     ) -> tuple[Array, Array]:
@@ -219,6 +224,7 @@ class BorderedLU(eqx.Module):
         return y - jnp.einsum("iak,k->ia", W, z), z
 
 
+@eqx.filter_jit
 def factor_bordered(jac: BorderedBlockTridiagonal) -> BorderedLU:
     r"""Factorise a :class:`BorderedBlockTridiagonal` matrix.
 
@@ -237,6 +243,7 @@ def factor_bordered(jac: BorderedBlockTridiagonal) -> BorderedLU:
     return BorderedLU(tri=tri, X=X, S_lu=S_lu, S_piv=S_piv, col=jac.col, row=jac.row)
 
 
+@eqx.filter_jit
 def solve_bordered(
     jac: BorderedBlockTridiagonal, b_loc: Float[Array, "n m"], b_glob: Float[Array, " k"]
 ) -> tuple[Array, Array]:

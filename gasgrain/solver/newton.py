@@ -127,17 +127,14 @@ def _structured_direction(fn, Y, z, args, shift):
 
 
 @eqx.filter_jit
-def _solve(fn, Y0, z0, args, rtol, atol, max_steps, line_search, lower, upper, min_step,
-           ptc_dt0, ptc_dt_max, ptc_mask, linear_solver):
-    dtype = jnp.result_type(Y0, z0, jnp.float64 if jax.config.jax_enable_x64 else jnp.float32)
-    Y0 = jnp.asarray(Y0, dtype)
-    z0 = jnp.asarray(z0, dtype)
+def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver):
+    # Every option in `opts` is a traced array: one compilation serves all option values.
+    rtol, atol, min_step = opts["rtol"], opts["atol"], opts["min_step"]
+    line_search, use_ptc, ptc_dt_max = opts["line_search"], opts["use_ptc"], opts["ptc_dt_max"]
+    dtype = Y0.dtype
     n, m = Y0.shape
-    lo = jnp.broadcast_to(jnp.asarray(-jnp.inf if lower is None else lower, dtype), (n, m))
-    hi = jnp.broadcast_to(jnp.asarray(jnp.inf if upper is None else upper, dtype), (n, m))
+    lo, hi, mask = opts["lower"], opts["upper"], opts["ptc_mask"]
     Y0 = jnp.clip(Y0, lo, hi)
-    use_ptc = ptc_dt0 is not None
-    mask = jnp.broadcast_to(jnp.asarray(1.0 if ptc_mask is None else ptc_mask, dtype), (n, m))
     direction = _dense_direction if linear_solver == "dense" else _structured_direction
 
     F0_loc, F0_glob = fn(Y0, z0, args)
@@ -147,8 +144,7 @@ def _solve(fn, Y0, z0, args, rtol, atol, max_steps, line_search, lower, upper, m
     history = jnp.full((max_steps + 1,), jnp.nan, dtype).at[0].set(f0)
     result0 = RESULTS.where(finite0, RESULTS.successful, RESULTS.nonfinite)
     done0 = (~finite0) | (f0 <= atol)
-    dt0 = jnp.asarray(jnp.inf if ptc_dt0 is None else ptc_dt0, dtype)
-    init = (Y0, z0, F0_loc, F0_glob, f0, jnp.array(0), result0, done0, history, dt0)
+    init = (Y0, z0, F0_loc, F0_glob, f0, jnp.array(0), result0, done0, history, opts["ptc_dt0"])
 
     def cond(carry):
         *_, step, _result, done, _h, _dt = carry
@@ -156,7 +152,7 @@ def _solve(fn, Y0, z0, args, rtol, atol, max_steps, line_search, lower, upper, m
 
     def body(carry):
         Y, z, F_loc, F_glob, fnorm, step, result, done, history, dt = carry
-        shift = mask / dt if use_ptc else jnp.zeros((n, m), dtype)
+        shift = jnp.where(use_ptc, mask / dt, 0.0)
         _, (dY, dz) = direction(fn, Y, z, args, shift)
         dir_ok = _all_finite(dY, dz)
         dY = jnp.where(dir_ok, dY, 0.0)
@@ -164,10 +160,10 @@ def _solve(fn, Y0, z0, args, rtol, atol, max_steps, line_search, lower, upper, m
         scaled = jnp.maximum(
             _maxabs(dY / (atol + rtol * jnp.abs(Y))), _maxabs(dz / (atol + rtol * jnp.abs(z)))
         )
-        small = dir_ok & (scaled <= 1.0)
-        if use_ptc:  # a shifted step is small because dt is: only trust it once dt is maximal
-            small = small & (dt >= ptc_dt_max)
+        # a shifted (continuation) step is small because dt is: trust it once dt is maximal
+        small = dir_ok & (scaled <= 1.0) & ((~use_ptc) | (dt >= ptc_dt_max))
         f2 = _sumsq(F_loc, F_glob)
+        armijo_on = line_search & (~use_ptc)
 
         def trial(lam):
             Yt = jnp.clip(Y + lam * dY, lo, hi)
@@ -175,10 +171,8 @@ def _solve(fn, Y0, z0, args, rtol, atol, max_steps, line_search, lower, upper, m
             Ft_loc, Ft_glob = fn(Yt, zt, args)
             finite = _all_finite(Ft_loc, Ft_glob)
             ft2 = jnp.where(finite, _sumsq(Ft_loc, Ft_glob), jnp.inf)
-            if use_ptc or not line_search:
-                ok = finite
-            else:
-                ok = finite & ((ft2 <= (1.0 - 2.0 * _ARMIJO_C * lam) * f2) | small)
+            armijo = ft2 <= (1.0 - 2.0 * _ARMIJO_C * lam) * f2
+            ok = finite & ((~armijo_on) | armijo | small)
             return Yt, zt, Ft_loc, Ft_glob, finite, ok
 
         def ls_cond(c):
@@ -189,8 +183,9 @@ def _solve(fn, Y0, z0, args, rtol, atol, max_steps, line_search, lower, upper, m
             lam = 0.5 * c[0]
             return (lam, *trial(lam))
 
+        one = jnp.asarray(1.0, dtype)
         lam, Yt, zt, Ft_loc, Ft_glob, finite, ok = jax.lax.while_loop(
-            ls_cond, ls_body, (jnp.asarray(1.0, dtype), *trial(jnp.asarray(1.0, dtype)))
+            ls_cond, ls_body, (one, *trial(one))
         )
         accept = dir_ok & ok
         fnew = jnp.where(accept, _maxabs(Ft_loc, Ft_glob), fnorm)
@@ -200,12 +195,12 @@ def _solve(fn, Y0, z0, args, rtol, atol, max_steps, line_search, lower, upper, m
         history = jnp.where(accept, history.at[step].set(fnew), history)
         converged = accept & ((fnew <= ftol) | small)
         fail_code = RESULTS.where(
-            (~dir_ok) | ((~finite) & (not line_search)), RESULTS.nonfinite, RESULTS.line_search_failed
+            (~dir_ok) | ((~finite) & (~line_search)), RESULTS.nonfinite, RESULTS.line_search_failed
         )
         result = RESULTS.where(accept, RESULTS.successful, fail_code)
         done = converged | (~accept)
-        if use_ptc:
-            dt = jnp.minimum(dt * fnorm / jnp.maximum(fnew, jnp.finfo(dtype).tiny), ptc_dt_max)
+        dt_ser = jnp.minimum(dt * fnorm / jnp.maximum(fnew, jnp.finfo(dtype).tiny), ptc_dt_max)
+        dt = jnp.where(use_ptc, dt_ser, dt)
         return Y, z, F_loc, F_glob, fnew, step, result, done, history, dt
 
     Y, z, F_loc, F_glob, fnorm, step, result, done, history, _ = jax.lax.while_loop(cond, body, init)
@@ -282,8 +277,23 @@ def solve_structured(
         raise ValueError(f"linear_solver must be 'structured' or 'dense', got {linear_solver!r}")
     if jnp.ndim(Y0) != 2 or jnp.ndim(z0) != 1:
         raise ValueError(f"Y0 must have shape (n, m) and z0 shape (k,), got {jnp.shape(Y0)}, {jnp.shape(z0)}")
-    sol = _solve(fn, Y0, z0, args, rtol, atol, int(max_steps), bool(line_search), lower, upper,
-                 min_step, ptc_dt0, ptc_dt_max, ptc_mask, linear_solver)
+    dtype = jnp.result_type(Y0, z0, float)
+    Y0 = jnp.asarray(Y0, dtype)
+    z0 = jnp.asarray(z0, dtype)
+    shape = Y0.shape
+
+    def arr(x, default=None):
+        return jnp.broadcast_to(jnp.asarray(default if x is None else x, dtype), shape)
+
+    opts = dict(
+        rtol=jnp.asarray(rtol, dtype), atol=jnp.asarray(atol, dtype),
+        min_step=jnp.asarray(min_step, dtype), line_search=jnp.asarray(line_search, bool),
+        lower=arr(lower, -jnp.inf), upper=arr(upper, jnp.inf),
+        use_ptc=jnp.asarray(ptc_dt0 is not None),
+        ptc_dt0=jnp.asarray(jnp.inf if ptc_dt0 is None else ptc_dt0, dtype),
+        ptc_dt_max=jnp.asarray(ptc_dt_max, dtype), ptc_mask=arr(ptc_mask, 1.0),
+    )
+    sol = _solve(fn, Y0, z0, args, opts, int(max_steps), linear_solver)
     if throw:
         Y = sol.result.error_if(sol.Y, sol.result != RESULTS.successful)
         sol = eqx.tree_at(lambda s: s.Y, sol, Y)

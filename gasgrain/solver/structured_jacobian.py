@@ -144,6 +144,7 @@ class BorderedBlockTridiagonal(eqx.Module):
         return jnp.concatenate([top, bottom], axis=0)
 
 
+@eqx.filter_jit
 def value_and_structured_jacobian(
     fn: Callable[[Array, Array, Any], tuple[Array, Array]],
     Y: Float[Array, "n m"],

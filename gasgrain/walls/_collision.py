@@ -40,10 +40,16 @@ with a mean over the accessible contact angles written as an overbar:
 
 where :math:`E_k(a) = \langle w^k H(w)\rangle`. The ``w``-average of the frictional terms is
 done in closed form (truncated Gaussian moments, split exactly at the stick/slip switch
-:math:`w^* = \alpha|g|/(\mu(1+e))`), the angle of :math:`g_t` too (Bessel functions), so the
-integrand left for the Gauss–Legendre quadrature in :math:`|g_t|` is smooth and the result is differentiable in every parameter, without any
-smoothing of the switch. The ``psi`` mean uses Gauss–Legendre nodes on ``[0, 1]`` scaled by
-``theta_b`` and evaluated at :math:`\pm\psi`.
+:math:`w^* = \alpha|g|/(\mu(1+e))`), and so is the angle of :math:`g_t` (Bessel functions).
+The integrand left for the Gauss–Legendre quadrature in :math:`|g_t|` is therefore smooth, and
+the result is differentiable in every parameter without any smoothing of the switch (the
+switch only moves the split point of an integral whose integrand is continuous there). The
+``psi`` mean uses Gauss–Legendre nodes on ``[0, 1]`` scaled by ``theta_b`` and evaluated at
+:math:`\pm\psi`.
+
+Cost: ``B x 2 x n_psi x n_r`` evaluations of a few ``erf``/``exp``/Bessel calls per call with
+friction (about 1.5e3 per wall face at the defaults), ``B x n_psi`` without. Compiling the
+frictional path takes a few seconds on a 2-core CPU (once per static configuration).
 """
 
 from __future__ import annotations
@@ -52,13 +58,21 @@ import functools
 
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import erf, i0e, i1e, ndtr
+from jax.scipy.special import erf, erfc, i0e, i1e
 
 
 _INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
 # Normal speeds above W_CAP (in units of sqrt(T)) never matter for |xi| <= ~900.
 W_CAP = 1.0e3
 _RICE_HALF_WIDTH = 9.0
+# Power series of I0, I1 in y = x^2/4 (highest power first), used for |x| < _SERIES_MAX
+_SERIES_MAX = 5.0
+_K = np.arange(22)
+_I0_COEF = (1.0 / np.array([float(np.prod(np.arange(1, k + 1))) ** 2 for k in _K]))[::-1]
+_I1_COEF = (
+    1.0 / np.array([float(np.prod(np.arange(1, k + 1))) * float(np.prod(np.arange(1, k + 2)))
+                    for k in _K])
+)[::-1]
 
 
 @functools.lru_cache(maxsize=None)
@@ -86,7 +100,7 @@ def e3_even(a):
 def upper_moments(h, a):
     r""":math:`U_k = \int_h^\infty w^k \varphi(w - a)\,dw` for k = 1, 2, 3 (unit variance)."""
     z = h - a
-    q0 = ndtr(-z)
+    q0 = 0.5 * erfc(z / np.sqrt(2.0))  # = ndtr(-z), accurate in both tails
     pz = phi(z)
     j2 = q0 + z * pz
     j3 = (z * z + 2.0) * pz
@@ -94,6 +108,39 @@ def upper_moments(h, a):
     u2 = a * a * q0 + 2.0 * a * pz + j2
     u3 = a * a * a * q0 + 3.0 * a * a * pz + 3.0 * a * j2 + j3
     return u1, u2, u3
+
+
+def _horner(coef, y):
+    """Polynomial with Python-float coefficients (highest power first), unrolled."""
+    out = jnp.full_like(y, float(coef[0]))
+    for c in coef[1:]:
+        out = out * y + float(c)
+    return out
+
+
+def rice_densities(r, b):
+    r"""Rice density of :math:`r = |g|`, :math:`g \sim N((b, 0), I)`, and its first moment in angle.
+
+    Returns :math:`r e^{-(r^2+b^2)/2}(I_0(rb), I_1(rb))`, i.e. the density and the density times
+    :math:`\langle\cos\varphi\,|\,r\rangle`. For :math:`|rb| < 5` the Bessel functions are
+    their power series in :math:`(rb)^2` (smooth and even/odd, so the derivative in ``b`` is
+    exact at ``b = 0``: ``jax.scipy.special.i0e`` has a kink at 0 whose one-sided
+    convention differs from ``jnp.abs``); beyond, the exponentially scaled forms
+    ``i0e``, ``i1e`` with :math:`e^{-(r-|b|)^2/2}` (there ``b != 0``).
+    """
+    x = r * b
+    small = jnp.abs(x) < _SERIES_MAX
+    xs = jnp.where(small, x, 0.0)
+    y = 0.25 * xs * xs
+    i0s = _horner(_I0_COEF, y)
+    i1s = 0.5 * xs * _horner(_I1_COEF, y)
+    g_small = r * jnp.exp(-0.5 * (r * r + b * b))
+    xl = jnp.where(small, _SERIES_MAX, x)
+    bl = jnp.where(small, 1.0, jnp.abs(b))
+    g_large = r * jnp.exp(-0.5 * (r - bl) ** 2)
+    d0 = jnp.where(small, g_small * i0s, g_large * i0e(xl))
+    d1 = jnp.where(small, g_small * i1s, g_large * i1e(xl))
+    return d0, d1
 
 
 def friction_terms(a, b, e, mu, beta0, n_r):
@@ -119,11 +166,13 @@ def friction_terms(a, b, e, mu, beta0, n_r):
     In polar coordinates :math:`(r, \varphi)` of :math:`g_t = (g_1, g_2)` the angle is
     integrated in closed form: the density of :math:`r` is Rice,
     :math:`r e^{-(r^2+b^2)/2} I_0(rb)`, and :math:`\langle\cos\varphi\,|\,r\rangle = I_1/I_0`
-    (exponentially scaled Bessel functions keep this finite for :math:`rb` up to ~1e4). The
+    (:func:`rice_densities`: series at small :math:`rb`, exponentially scaled Bessel
+    functions beyond, finite for any :math:`rb`). The
     normal speed is integrated in closed form as well (moments of the truncated Gaussian on
     :math:`[0, w^*]` = sliding and :math:`[w^*, \infty)` = sticking,
     :math:`w^* = \alpha r/(\mu(1+e))`). What is left, a smooth (analytic) function of ``r``,
-    is integrated with Gauss–Legendre on :math:`[\max(0, |b| - L), |b| + L]`, ``L = 9``
+    is integrated with Gauss–Legendre on
+    :math:`[\max(0, \sqrt{b^2+1} - L - 1), \sqrt{b^2+1} + L]`, ``L = 9``
     (the Rice tail beyond is below 1e-17). Against a scipy ``quad`` reference the relative
     error is below 1e-9 for ``mu >= 0.1`` and about 1e-6 at worst (``mu ~ 0.02``, where the
     stick/slip switch sits at small ``r``) with ``n_r = 32``.
@@ -134,11 +183,12 @@ def friction_terms(a, b, e, mu, beta0, n_r):
     wt = jnp.asarray(wt).reshape((1,) * nd + (-1,))
     a_, b_ = a[..., None], b[..., None]
     e_, mu_, be_ = (jnp.asarray(p)[..., None] for p in (e, mu, beta0))
-    ab = jnp.abs(b_)
-    lo = jnp.maximum(ab - _RICE_HALF_WIDTH, 0.0)
-    span = ab + _RICE_HALF_WIDTH - lo
+    # the Rice density peaks near r = |b|; centre the interval on the smooth sqrt(b^2 + 1)
+    centre = jnp.sqrt(b_ * b_ + 1.0)
+    lo = jnp.maximum(centre - _RICE_HALF_WIDTH - 1.0, 0.0)
+    span = centre + _RICE_HALF_WIDTH - lo
     r = lo + span * t  # > 0 at every Gauss node
-    wr = span * wt * r * jnp.exp(-0.5 * (r - ab) ** 2)  # Rice density without its Bessel factor
+    rice0, rice1 = rice_densities(r, b_)
 
     alpha = (2.0 / 7.0) * (1.0 + be_)
     c1 = mu_ * (1.0 + e_)  # Coulomb impulse per unit normal speed
@@ -149,9 +199,9 @@ def friction_terms(a, b, e, mu, beta0, n_r):
     u1, u2, u3 = upper_moments(w_star, a_)  # sticking part, w > w*
     l2, l3 = e2 - u2, e3 - u3  # sliding part, w in [0, w*]
     mt = c1 * l2 + alpha * r * u1  # <w H m_t>_w
-    ft = jnp.sum(wr * i1e(r * b_) * mt, axis=-1)
+    ft = jnp.sum(span * wt * rice1 * mt, axis=-1)
     diss = c1 * r * l2 - 1.75 * c1 * c1 * l3 + (alpha - 1.75 * alpha * alpha) * r * r * u1
-    dt = jnp.sum(wr * i0e(r * b_) * diss, axis=-1)
+    dt = jnp.sum(span * wt * rice0 * diss, axis=-1)
     return ft, dt
 
 
@@ -181,9 +231,12 @@ def wall_average(xi, theta_b, e, mu, beta0, *, friction, n_psi, n_r):
     big_d = 0.5 * (1.0 - e * e) * d0
     if friction:
         b = xi_ * cp
-        mu_, be_ = mu[:, None], beta0[:, None]
-        fp, dp = friction_terms(a, b, e_, mu_, be_, n_r)  # contacts at +psi
-        fm, dm = friction_terms(-a, b, e_, mu_, be_, n_r)  # contacts at -psi
+        mu_, be_ = mu[:, None, None], beta0[:, None, None]
+        # contacts at +psi (index 0) and -psi (index 1), in one call
+        ft, dt = friction_terms(
+            jnp.stack([a, -a], axis=1), jnp.stack([b, b], axis=1), e_[:, None], mu_, be_, n_r
+        )
+        fp, fm, dp, dm = ft[:, 0], ft[:, 1], dt[:, 0], dt[:, 1]
         big_n = big_n - 0.5 * jnp.sum(wt * sp * (fp - fm), axis=-1)
         big_s = big_s + 0.5 * jnp.sum(wt * cp * (fp + fm), axis=-1)
         big_d = big_d + 0.5 * jnp.sum(wt * (dp + dm), axis=-1)

@@ -32,6 +32,8 @@ References
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -113,6 +115,7 @@ def dissipation_coefficient(theta_b):
     return 1.0 / jnp.sinc(th / np.pi)
 
 
+@functools.partial(jax.jit, static_argnames=("friction", "large_slip", "n_quad", "n_r"))
 def bumpy_wall_ratios(
     xi,
     *,

@@ -49,6 +49,9 @@ References
 
 from __future__ import annotations
 
+import functools
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -61,6 +64,7 @@ JENKINS_LOUGE_FACTOR = 0.375 * np.sqrt(3.0)  # (3/8) sqrt(3), JL97 Eq. 3 / MFiX
 MAXWELLIAN_FACTOR = np.sqrt(2.0 / np.pi)  # D/(N sqrt T) of the Maxwellian model at e_w = 0
 
 
+@functools.partial(jax.jit, static_argnames=("model", "n_r"))
 def flat_wall_ratios(
     xi,
     *,

@@ -107,3 +107,11 @@ def test_help(capsys):
     text = capsys.readouterr().out
     for opt in ("--nu", "--e", "--friction", "--rdiss-scale", "--stokes", "--out", "--eps-m"):
         assert opt in text
+
+
+def test_choices_match_closure_catalogue():
+    from gasgrain.cli import shear as cli
+    from gasgrain.closures import kinetic_theory as kt
+
+    assert cli._RADIAL == kt.RADIALS and cli._TRANSPORT == kt.TRANSPORTS
+    assert cli._DISSIPATION == tuple(kt.DISSIPATIONS) and cli._FRICTION == tuple(kt.FRICTIONS)

@@ -155,101 +155,113 @@ def test_dry_scene_traces_no_gas_term(monkeypatch):
 
 
 # ---- implicit derivatives -----------------------------------------------------------------------
+# All solves below go through the chunked, vmapped entry points, which compile once per
+# (function, effect set); finite differences are batched into one call.
 FIELDS = ("nu", "e", "mu_f", "rdiss_scale", "stokes", "log_eps_m")
+_KW = {"mu_f": "mu_f", "rdiss_scale": "rdiss_scale", "log_eps_m": "log_eps_m"}
 
 
-# jitted once per effect set (module level, shared by the tests below: compiles are the cost)
-_SOLVE = {g: jax.jit(S.SimpleShear(gas=g).solve) for g in (True, False)}
-_GRAD = {g: jax.jit(jax.grad(lambda p, g=g: S.SimpleShear(gas=g).solve(p).log_t))
-         for g in (True, False)}
+def _batch_log_t(points):
+    """ln T for a list of ShearParams (scalar leaves) in one vmapped call."""
+    stack = jax.tree_util.tree_map(lambda *x: np.stack(x), *points)
+    sol = S.simple_shear_temperature(stack.nu, stack.e, stack.mu_f, stack.stokes,
+                                     rdiss_scale=stack.rdiss_scale, k1_coeffs=stack.k1_coeffs,
+                                     log_eps_m=stack.log_eps_m)
+    return np.asarray(sol.log_t)
 
 
-def _log_t(p, gas=True):
-    return _SOLVE[gas](p).log_t
+def _sens(p):
+    s = S.log_temperature_sensitivities(p.nu, p.e, p.mu_f, p.stokes, rdiss_scale=p.rdiss_scale,
+                                        k1_coeffs=p.k1_coeffs, log_eps_m=p.log_eps_m)
+    return s
 
 
 @pytest.mark.parametrize("point", [(0.05, 0.95, 0.1, 3.0), (0.4, 0.9, 0.0, 50.0),
                                    (0.55, 0.7, 0.05, 1.0)])
 def test_sensitivities_match_central_differences_and_quadratic(point):
     p = S.make_params(*point)
-    grad = _GRAD[True](p)
+    grad = _sens(p)
 
     def ref(q):  # differentiate the closed-form root: an independent path
         return jnp.log(_quadratic_t(q.nu, q.e, q.mu_f, q.stokes, tuple(q.k1_coeffs),
                                     q.log_eps_m, q.rdiss_scale))
 
     gref = jax.grad(ref)(p)
+    pts, steps = [], []
     for name in FIELDS:
         x = getattr(p, name)
         h = 1e-6 * max(1.0, abs(float(x)))
-        up = S.eqx.tree_at(lambda q: getattr(q, name), p, x + h)
-        dn = S.eqx.tree_at(lambda q: getattr(q, name), p, x - h)
-        fd = (float(_log_t(up)) - float(_log_t(dn))) / (2 * h)
-        assert float(getattr(grad, name)) == pytest.approx(fd, rel=1e-5, abs=1e-9), name
-        assert float(getattr(grad, name)) == pytest.approx(float(getattr(gref, name)),
-                                                           rel=1e-9, abs=1e-13), name
-    np.testing.assert_allclose(grad.k1_coeffs, gref.k1_coeffs, rtol=1e-9, atol=1e-13)
+        steps.append(h)
+        pts += [S.eqx.tree_at(lambda q: getattr(q, name), p, x + sgn * h) for sgn in (1, -1)]
     for k in range(4):
         h = 1e-6 * abs(K1[k])
-        up = S.eqx.tree_at(lambda q: q.k1_coeffs, p, p.k1_coeffs.at[k].add(h))
-        dn = S.eqx.tree_at(lambda q: q.k1_coeffs, p, p.k1_coeffs.at[k].add(-h))
-        fd = (float(_log_t(up)) - float(_log_t(dn))) / (2 * h)
-        assert float(grad.k1_coeffs[k]) == pytest.approx(fd, rel=1e-5, abs=1e-9)
+        steps.append(h)
+        pts += [S.eqx.tree_at(lambda q: q.k1_coeffs, p, p.k1_coeffs + sgn * h * np.eye(4)[k])
+                for sgn in (1, -1)]
+    y = _batch_log_t(pts)
+    fd = (y[0::2] - y[1::2]) / (2 * np.asarray(steps))
+    mine = np.array([float(getattr(grad, n)) for n in FIELDS] + list(np.asarray(grad.k1_coeffs)))
+    theirs = np.array([float(getattr(gref, n)) for n in FIELDS] + list(np.asarray(gref.k1_coeffs)))
+    np.testing.assert_allclose(mine, fd, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(mine, theirs, rtol=1e-9, atol=1e-13)
 
 
 def test_dry_sensitivities_and_gas_parameters_zero():
-    p = S.make_params(0.3, 0.95, 0.1)
-    grad = _GRAD[False](p)
+    grad = _sens(S.make_params(0.3, 0.95, 0.1))
     assert float(grad.stokes) == 0 and float(grad.rdiss_scale) == 0
     assert float(grad.log_eps_m) == 0 and not np.any(np.asarray(grad.k1_coeffs))
     # d ln T/d e = 1/(1 − e_eff) and d ln T/d μ_f = −(π/2)/(1 − e_eff) for T ∝ 1/(1 − e_eff)
     e_eff = 0.95 - math.pi / 20
     assert float(grad.e) == pytest.approx(1 / (1 - e_eff), rel=1e-10)
     assert float(grad.mu_f) == pytest.approx(-math.pi / 2 / (1 - e_eff), rel=1e-10)
+    assert float(grad.nu) == pytest.approx(float(jax.grad(lambda n: jnp.log(_j(n)))(0.3)),
+                                           rel=1e-10)
 
 
-def test_log_temperature_sensitivities_broadcast_and_split():
+def test_sensitivities_broadcast_and_split_match_pointwise():
     st = np.array([10.0, np.inf, 100.0])
     s = S.log_temperature_sensitivities(0.3, 0.95, 0.1, st)
     assert s.nu.shape == (3,) and s.k1_coeffs.shape == (3, 4)
     for i in range(3):
-        one = _GRAD[bool(np.isfinite(st[i]))](S.make_params(0.3, 0.95, 0.1, st[i]))
+        one = _sens(S.make_params(0.3, 0.95, 0.1, st[i]))
         for name in FIELDS:
             assert float(getattr(s, name)[i]) == pytest.approx(float(getattr(one, name)),
                                                                 rel=1e-12, abs=1e-15)
 
 
-@pytest.mark.parametrize("st", [2.0, math.inf])
-def test_finite_values_and_gradients_at_domain_ends(st):
+def test_finite_values_and_gradients_at_domain_ends():
     packing = float(KineticTheory().packing)
-    for nu in (1e-6, 0.99 * packing):
-        p = S.make_params(nu, 0.95, 0.1, st)
-        sol = _SOLVE[math.isfinite(st)](p)
-        assert bool(sol.converged) and np.isfinite(float(sol.log_t))
-        grad = _GRAD[math.isfinite(st)](p)
-        assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree_util.tree_leaves(grad))
+    nu = np.array([1e-6, 0.99 * packing])[:, None]
+    st = np.array([2.0, np.inf])[None, :]
+    sol = S.simple_shear_temperature(nu, 0.95, 0.1, st)
+    assert bool(np.all(sol.converged)) and np.all(np.isfinite(sol.log_t))
+    grad = S.log_temperature_sensitivities(nu, 0.95, 0.1, st)
+    assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree_util.tree_leaves(grad))
 
 
 # ---- jit / vmap / broadcasting ------------------------------------------------------------------
 def test_jit_vmap_broadcast_identical():
     nus = np.array([0.1, 0.3, 0.5])
-    sts = np.array([1.0, 10.0, 100.0, np.inf])
+    sts = np.array([1.0, 10.0, 100.0, 1e4])
     grid = np.asarray(S.simple_shear_temperature(nus[:, None], 0.95, 0.1, sts[None, :])
                       .t_over_dgamma2)
     assert grid.shape == (3, 4)
+    scalar = jax.jit(S.SimpleShear(gas=True).solve)
     for i, nu in enumerate(nus):
         for j, st in enumerate(sts):
-            p = S.make_params(nu, 0.95, 0.1, st)
-            one = float(_SOLVE[bool(np.isfinite(st))](p).t_over_dgamma2)
+            one = float(scalar(S.make_params(nu, 0.95, 0.1, st)).t_over_dgamma2)
             assert grid[i, j] == pytest.approx(one, rel=1e-14)
-    p = S.make_params(0.3, 0.95, 0.1, 10.0)
-    assert float(S.SimpleShear().solve(p).t_over_dgamma2) == float(_SOLVE[True](p).t_over_dgamma2)
-    # a different broadcast of the same points (transposed, flat) gives the same numbers
-    flat = S.simple_shear_temperature(np.repeat(nus, 4), 0.95, 0.1, np.tile(sts, 3))
-    np.testing.assert_array_equal(np.asarray(flat.t_over_dgamma2).reshape(3, 4), grid)
+    # a different broadcast of the same points (flat, with a dry point mixed in)
+    flat = S.simple_shear_temperature(np.repeat(nus, 5), 0.95, 0.1,
+                                      np.tile(np.append(sts, np.inf), 3))
+    flat = np.asarray(flat.t_over_dgamma2).reshape(3, 5)
+    np.testing.assert_array_equal(flat[:, :4], grid)
+    np.testing.assert_allclose(flat[:, 4], S.simple_shear_temperature(nus, 0.95, 0.1)
+                               .t_over_dgamma2, rtol=1e-14)
     # traced stokes keeps the gas term; Φ_v is exactly 0 at St = inf
-    vm = jax.jit(lambda s: S.simple_shear_temperature(0.3, 0.95, 0.1, s).t_over_dgamma2)(sts)
-    np.testing.assert_allclose(vm, grid[1], rtol=1e-13)
+    vm = jax.jit(lambda s: S.simple_shear_temperature(0.3, 0.95, 0.1, s).t_over_dgamma2)(
+        np.append(sts, np.inf))
+    np.testing.assert_allclose(vm, flat[1], rtol=1e-13)
 
 
 def test_si_granular_temperature_scaling():

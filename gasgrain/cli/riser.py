@@ -1,0 +1,310 @@
+"""``gasgrain riser``: the riser analysis of Gidaspow & Huilin (1998) (P2; PHYSICS.md §8).
+
+Subcommands:
+
+* ``riser eos [--g0 cs|bagnold] [--data CSV] [--out DIR]``: weighted least-squares fit of the
+  cohesive equation of state (P2 Eq. 22) with errors in ε, θ and P; writes ``eos.json``,
+  ``fig13_temperature.png`` and ``fig14_eos.png`` (P2 Figs. 13/14 style).
+* ``riser rdf POINTS.csv --width W --height H [--dr DR] [--temperature θ]``: edge-corrected g(r)
+  of particle centres; writes ``rdf.csv``, ``summary.json`` and ``rdf.png``.
+* ``riser temperature SAMPLES.csv``: θ from velocity samples (P2 Eqs. 1–2) with a bootstrap
+  standard error; writes ``temperature.json``.
+
+Every input is validated before any computation; user errors exit 2 with one line naming the
+field or file, and nothing is written.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ._common import OutputStage, UserError, check_range, default_out, parse_float
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser(
+        "riser", help="riser analysis of Gidaspow & Huilin (1998): EOS fit, g(r), temperature",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
+    sub = p.add_subparsers(dest="riser_command", metavar="RISER_COMMAND")
+
+    e = sub.add_parser("eos", help="fit P/(rho_s eps theta) = c0 + 2(1+e) eps g0 - (a eps + b eps^2)")
+    e.add_argument("--g0", choices=("cs", "bagnold"), default="cs",
+                   help="radial distribution at contact: Carnahan-Starling or Bagnold (default cs)")
+    e.add_argument("--data", default=None, metavar="CSV",
+                   help="CSV with columns eps, theta [m2/s2], P [Pa] (optional rel_eps, rel_theta, "
+                        "rel_P); default: the 5 runs of P2 Tables 3+4 with all three measured")
+    e.add_argument("--rho-s", type=parse_float, default=None,
+                   help="material density, kg/m^3 (default 1768, implied by P2 Table 2)")
+    e.add_argument("--e", type=parse_float, default=0.999, dest="restitution",
+                   help="restitution coefficient e in (0, 1] (default 0.999, P2)")
+    e.add_argument("--fix-intercept", action="store_true",
+                   help="hold the dilute limit c0 at 1 (P2 Eq. 22) instead of fitting it")
+    e.add_argument("--fit-e", action="store_true", help="also fit e (weakly identified)")
+    e.add_argument("--method", choices=("odr", "effective_variance"), default="odr",
+                   help="orthogonal-distance (default) or effective-variance weighted fit")
+    e.add_argument("--out", default=default_out("riser-eos"), help="output folder")
+    e.set_defaults(func=run_eos)
+
+    r = sub.add_parser("rdf", help="radial distribution g(r) of particle centres in an image")
+    r.add_argument("points", metavar="POINTS.csv", help="CSV with columns x, y (optional diameter)")
+    r.add_argument("--width", type=parse_float, required=True, help="window width W (> 0), "
+                   "same length unit as x")
+    r.add_argument("--height", type=parse_float, required=True, help="window height H (> 0)")
+    r.add_argument("--dr", type=parse_float, default=None,
+                   help="bin width (default r_max/100)")
+    r.add_argument("--r-max", type=parse_float, default=None,
+                   help="largest separation (default a quarter of the shorter side)")
+    r.add_argument("--temperature", type=parse_float, default=None, metavar="THETA",
+                   help="granular temperature (> 0, m^2/s^2): adds W_over_theta and F to rdf.csv")
+    r.add_argument("--method", choices=("translation", "inner"), default="translation",
+                   help="edge correction: translation weights (default) or inner reference region")
+    r.add_argument("--out", default=default_out("riser-rdf"), help="output folder")
+    r.set_defaults(func=run_rdf)
+
+    t = sub.add_parser("temperature", help="granular temperature from velocity samples")
+    t.add_argument("samples", metavar="SAMPLES.csv",
+                   help="CSV with columns v_theta, v_z (optional v_r), m/s (or [cm/s] in header)")
+    t.add_argument("--bootstrap", type=int, default=1000,
+                   help="bootstrap resamples for the standard error (>= 0, default 1000)")
+    t.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    t.add_argument("--out", default=default_out("riser-temperature"), help="output folder")
+    t.set_defaults(func=run_temperature)
+
+
+# ---- eos ------------------------------------------------------------------------------------
+
+def _load_eos_data(args, rho_s):
+    from gasgrain.riser import data as rdata
+    from inference.riser_eos import EOSData
+
+    if args.data is None:
+        ds = rdata.eos_dataset(rho_s=rho_s)
+        source = ("P2 Tables 3+4: runs with eps, theta and P all measured (Table 3 rows "
+                  f"{ds['row3'].tolist()}, Table 4 runs {ds['no4'].tolist()})")
+        return EOSData.from_arrays(ds["eps"], ds["theta"], ds["P"]), source
+    from gasgrain.riser._io import read_columns
+
+    try:
+        cols, _ = read_columns(args.data, ("eps", "theta", "P"), ("rel_eps", "rel_theta", "rel_P"),
+                               min_rows=1)
+        kw = {k: cols[k] for k in ("rel_eps", "rel_theta", "rel_P") if k in cols}
+        return EOSData.from_arrays(cols["eps"], cols["theta"], cols["P"], **kw), str(args.data)
+    except ValueError as exc:
+        raise UserError(f"--data {exc}") from None
+
+
+def run_eos(args):
+    from gasgrain.riser.data import RHO_S_DEFAULT
+
+    rho_s = RHO_S_DEFAULT if args.rho_s is None else args.rho_s
+    check_range("--rho-s", rho_s, 0.0, 1e5, lo_open=True)
+    check_range("--e", args.restitution, 0.0, 1.0, lo_open=True)
+    data, source = _load_eos_data(args, rho_s)
+    free = ("a", "b") if args.fix_intercept else ("intercept", "a", "b")
+    if args.fit_e:
+        free = free + ("e",)
+    if data.eps.size < len(free):
+        raise UserError(f"--data: {data.eps.size} points cannot determine {len(free)} parameters")
+
+    from inference.riser_eos import chi2_at, fit_eos
+
+    fixed = {"rho_s": rho_s, "e": args.restitution}
+    fit = fit_eos(data, g0=args.g0, free=free, fixed=fixed, method=args.method)
+    chi2_p2 = chi2_at(data, fixed, g0=args.g0)
+    v = fit.values
+    result = {
+        "model": "P/(rho_s eps theta) = c0 + 2(1+e) eps g0(eps) - (a eps + b eps^2)  (P2 Eq. 22)",
+        "data_source": source,
+        "n_points": fit.n_points,
+        "g0": args.g0,
+        "rho_s": v["rho_s"],
+        "e": v["e"],
+        "method": args.method,
+        "free": list(fit.free),
+        "coefficients": {n: {"value": v[n], "stderr": fit.stderr[n]} for n in ("a", "b")},
+        "intercept": {"value": v["intercept"], "stderr": fit.stderr["intercept"]},
+        "dilute_limit": fit.dilute_limit,
+        "cohesive_share_025": fit.cohesive_share_025,
+        "chi2": fit.chi2,
+        "dof": fit.dof,
+        "chi2_per_dof": fit.chi2_per_dof,
+        "covariance": {"names": list(fit.free), "matrix": np.asarray(fit.covariance).tolist()},
+        "converged": fit.converged,
+        "relative_errors": {"eps": data.rel_eps.tolist(), "theta": data.rel_theta.tolist(),
+                            "P": data.rel_P.tolist()},
+        "p2_published": {"a": 0.73, "b": 8.957, "dilute_limit": 1.0,
+                         "cohesive_share_025": 0.73 * 0.25 + 8.957 * 0.0625,
+                         "chi2_per_point_on_these_data": chi2_p2 / fit.n_points},
+    }
+    if data.eps.max() < 0.15:
+        result["warning"] = (f"data reach only eps = {data.eps.max():.3g}: the cohesive share at "
+                             "0.25 is an extrapolation (see its stderr)")
+    with OutputStage(args.out) as st:
+        st.write_json("eos.json", result)
+        _plot_eos(st, data, fit, args.g0, rho_s)
+    print(f"a = {v['a']:.4g} ± {fit.stderr['a']:.2g}, b = {v['b']:.4g} ± {fit.stderr['b']:.2g}, "
+          f"dilute limit = {fit.dilute_limit['value']:.3f} ± {fit.dilute_limit['stderr']:.2g}, "
+          f"cohesive share(0.25) = {fit.cohesive_share_025['value']:.3f} ± "
+          f"{fit.cohesive_share_025['stderr']:.2g}, chi2/dof = {fit.chi2_per_dof:.3g}")
+    if "warning" in result:
+        print("warning: " + result["warning"])
+    return 0
+
+
+def _plot_eos(st, data, fit, g0, rho_s):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gasgrain.riser import data as rdata
+    from gasgrain.riser import kinetic
+
+    t3, t4 = rdata.load_table3(), rdata.load_table4()
+    # Fig. 13: theta measured (Table 4) and from the Table 3 pressures through Eq. 4
+    fig, ax = plt.subplots(figsize=(5, 4))
+    order = np.argsort(t3["eps_s"])
+    for name, style in (("bagnold", "-o"), ("cs", "--s")):
+        th = np.asarray(kinetic.temperature_from_pressure(t3["P_s"][order], t3["eps_s"][order],
+                                                          g0=name, rho_s=rho_s))
+        ax.plot(t3["eps_s"][order], th, style, ms=3, label=f"from P (Eq. 4, {name} g0)")
+    ax.errorbar(t4["eps_s"], t4["theta"], yerr=rdata.REL_ERRORS["theta"] * t4["theta"], fmt="k^",
+                label="CCD camera (Table 4)")
+    ax.set_xlabel("solid volume fraction ε")
+    ax.set_ylabel("granular temperature θ (m²/s²)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(st.path("fig13_temperature.png"), dpi=120)
+    plt.close(fig)
+
+    # Fig. 14: the equation of state
+    fig, ax = plt.subplots(figsize=(5, 4))
+    y = data.P / (rho_s * data.eps * data.theta)
+    ax.errorbar(data.eps, y, yerr=y * np.sqrt(data.rel_P**2 + data.rel_theta**2 + data.rel_eps**2),
+                xerr=data.eps * data.rel_eps, fmt="ko", label="data")
+    grid = np.linspace(1e-4, max(0.3, float(data.eps.max())), 200)
+    ax.plot(grid, fit.predict(grid), "b-", label="fit")
+    ax.plot(grid, np.asarray(kinetic.hard_sphere_compressibility(grid, e=fit.values["e"], g0=g0)),
+            "g:", label="hard spheres (Eq. 4)")
+    ax.plot(grid, np.asarray(kinetic.cohesive_compressibility_p2(grid, g0=g0)), "r--",
+            label="P2 Eq. 22")
+    ax.axhline(1.0, color="0.6", lw=0.8)
+    ax.set_xlabel("solid volume fraction ε")
+    ax.set_ylabel("P/(ρ_s ε θ)")
+    ax.set_ylim(0, 4)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(st.path("fig14_eos.png"), dpi=120)
+    plt.close(fig)
+
+
+# ---- rdf ------------------------------------------------------------------------------------
+
+def run_rdf(args):
+    from gasgrain.riser._io import read_columns
+    from gasgrain.riser import potential, rdf
+
+    for name, val in (("--width", args.width), ("--height", args.height)):
+        check_range(name, val, 0.0, float("inf"), lo_open=True, hi_open=True)
+    short = min(args.width, args.height)
+    if args.r_max is not None:
+        check_range("--r-max", args.r_max, 0.0, short, lo_open=True, hi_open=True)
+    r_max = 0.25 * short if args.r_max is None else args.r_max
+    if args.method == "inner" and not r_max < 0.5 * short:
+        raise UserError(f"--r-max={r_max} must be below half the shorter side ({0.5 * short}) "
+                        "for --method inner")
+    if args.dr is not None:
+        check_range("--dr", args.dr, 0.0, r_max, lo_open=True)
+    if args.temperature is not None:
+        check_range("--temperature", args.temperature, 0.0, float("inf"), lo_open=True,
+                    hi_open=True)
+    try:
+        cols, _ = read_columns(args.points, ("x", "y"), ("diameter",), min_rows=1)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    d_mean = None
+    if "diameter" in cols:
+        dia = cols["diameter"]
+        if np.any(dia <= 0):
+            raise UserError(f"{args.points}: column diameter must be > 0 in every row")
+        d_mean = float(np.mean(dia))
+        if 1.5 * d_mean > r_max:
+            raise UserError(f"--r-max={r_max} must reach 1.5 x the mean diameter ({1.5 * d_mean}) "
+                            "to find the contact peak")
+    try:
+        rdf.validate_points(cols["x"], cols["y"], args.width, args.height)
+        res = rdf.radial_distribution(cols["x"], cols["y"], args.width, args.height, dr=args.dr,
+                                      r_max=r_max, method=args.method)
+    except ValueError as exc:
+        raise UserError(f"{args.points}: {exc}") from None
+
+    info = potential.contact_and_barrier(res.r, res.g, d_mean)
+    summary = {
+        "n_particles": res.n_particles, "n_reference": res.n_reference, "method": res.method,
+        "window": [res.width, res.height], "dr": float(res.edges[1] - res.edges[0]),
+        "r_max": float(res.edges[-1]), "d_mean": d_mean,
+    } | {k: (v if np.isfinite(v) else None) for k, v in info.items()}
+    columns = [res.r, res.g]
+    header = "r,g"
+    if args.temperature is not None:
+        w = np.asarray(potential.potential_of_mean_force(res.g))
+        w = np.where(np.isfinite(w), w, np.nan)
+        columns += [w, potential.mean_force(res.r, res.g)]
+        header += ",W_over_theta,F"
+        summary["temperature"] = args.temperature
+        summary["W_contact"] = (args.temperature * info["W_over_theta_contact"]
+                                if np.isfinite(info["W_over_theta_contact"]) else None)
+    with OutputStage(args.out) as st:
+        np.savetxt(st.path("rdf.csv"), np.column_stack(columns), delimiter=",", header=header,
+                   comments="", fmt="%.10g")
+        st.write_json("summary.json", summary)
+        _plot_rdf(st, res, columns, args.temperature is not None)
+    print(json.dumps({k: summary[k] for k in ("n_particles", "r_contact", "g_contact")}))
+    return 0
+
+
+def _plot_rdf(st, res, columns, with_force):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = 3 if with_force else 1
+    fig, axes = plt.subplots(n, 1, figsize=(5, 2.6 * n), sharex=True, squeeze=False)
+    axes[0, 0].plot(res.r, res.g, "k-")
+    axes[0, 0].axhline(1.0, color="0.6", lw=0.8)
+    axes[0, 0].set_ylabel("g(r)")
+    if with_force:
+        axes[1, 0].plot(res.r, columns[2], "b-")
+        axes[1, 0].set_ylabel("W/θ = −ln g")
+        axes[2, 0].plot(res.r, columns[3], "r-")
+        axes[2, 0].set_ylabel("F = −d(W/θ)/dr")
+    axes[-1, 0].set_xlabel("r")
+    fig.tight_layout()
+    fig.savefig(st.path("rdf.png"), dpi=120)
+    plt.close(fig)
+
+
+# ---- temperature ----------------------------------------------------------------------------
+
+def run_temperature(args):
+    from gasgrain.riser import temperature as tmod
+
+    if args.bootstrap < 0:
+        raise UserError(f"--bootstrap={args.bootstrap} must be >= 0")
+    try:
+        s = tmod.read_velocity_samples(args.samples)
+        est = tmod.granular_temperature(s["v_theta"], s["v_z"], s.get("v_r"),
+                                        n_bootstrap=args.bootstrap, seed=args.seed)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    out = est.to_dict() | {"units": {"velocity": "m/s", "theta": "m2/s2"}}
+    with OutputStage(args.out) as st:
+        st.write_json("temperature.json", out)
+    print(f"theta = {est.theta:.4g} ± {est.theta_stderr:.2g} m2/s2 (N = {est.n_samples}; "
+          f"assumption: {est.assumption})")
+    return 0

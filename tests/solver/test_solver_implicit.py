@@ -1,0 +1,100 @@
+"""Implicit differentiation: jvp/grad vs central differences, forward == reverse, vmap, jit."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from gasgrain.solver import RESULTS, steady_state
+
+from ._problems import bvp, bvp_args, bvp_guess
+
+
+N = 12
+Y0, Z0 = bvp_guess(N)
+_rng = np.random.default_rng(42)
+W = jnp.asarray(_rng.normal(size=(N, 2)))
+KW = dict(rtol=1e-14, atol=1e-14)
+
+
+def solution(args):
+    return steady_state(bvp, Y0, Z0, args, **KW)[0]
+
+
+def loss(args):
+    Y, z = solution(args)
+    return jnp.sum(W * Y) + 0.3 * z[0]
+
+
+@jax.jit
+def everything(args, tangent, cot_Y, cot_z):
+    (Y, z), (dY, dz) = jax.jvp(solution, (args,), (tangent,))
+    _, vjp = jax.vjp(solution, args)
+    (bar,) = vjp((cot_Y, cot_z))
+    return loss(args), jax.grad(loss)(args), jax.jacfwd(loss)(args), dY, dz, bar
+
+
+def _tangent(seed):
+    rng = np.random.default_rng(seed)
+    return {k: jnp.asarray(rng.normal()) for k in bvp_args()}
+
+
+@pytest.fixture(scope="module")
+def derivs():
+    args = bvp_args()
+    t = _tangent(1)
+    cY = jnp.asarray(np.random.default_rng(2).normal(size=(N, 2)))
+    cz = jnp.asarray(np.random.default_rng(3).normal(size=(1,)))
+    return args, t, cY, cz, everything(args, t, cY, cz)
+
+
+def test_solution_converged_and_info_aux():
+    (Y, z), info = steady_state(bvp, Y0, Z0, bvp_args(), **KW)
+    assert info.result == RESULTS.successful
+    np.testing.assert_array_equal(Y, info.Y)
+
+
+def test_grad_matches_central_differences(derivs):
+    args, _, _, _, (val, grad, jacf, *_) = derivs
+    assert float(val) == pytest.approx(float(loss(args)), rel=1e-13)
+    eps = 1e-6
+    for k in args:
+        fd = (loss({**args, k: args[k] + eps}) - loss({**args, k: args[k] - eps})) / (2 * eps)
+        assert float(grad[k]) == pytest.approx(float(fd), rel=1e-6, abs=1e-9), k
+        assert float(jacf[k]) == pytest.approx(float(grad[k]), rel=1e-12, abs=1e-14), k
+
+
+def test_jvp_matches_central_differences(derivs):
+    args, t, _, _, (_, grad, _, dY, dz, _) = derivs
+    eps = 1e-6
+    plus = solution(jax.tree.map(lambda a, b: a + eps * b, args, t))
+    minus = solution(jax.tree.map(lambda a, b: a - eps * b, args, t))
+    fd_Y = (plus[0] - minus[0]) / (2 * eps)
+    fd_z = (plus[1] - minus[1]) / (2 * eps)
+    scale = float(jnp.max(jnp.abs(fd_Y)))
+    np.testing.assert_allclose(dY, fd_Y, rtol=0, atol=1e-6 * scale)
+    np.testing.assert_allclose(dz, fd_z, rtol=1e-6)
+    # directional derivative of the scalar loss == <grad, t>
+    dloss = jnp.sum(W * dY) + 0.3 * dz[0]
+    assert float(dloss) == pytest.approx(float(sum(grad[k] * t[k] for k in args)), rel=1e-10)
+
+
+def test_forward_equals_reverse_dot_product(derivs):
+    args, t, cY, cz, (*_, dY, dz, bar) = derivs
+    lhs = jnp.sum(cY * dY) + jnp.sum(cz * dz)  # <w, J_theta t>
+    rhs = sum(bar[k] * t[k] for k in args)  # <J_theta^T w, t>
+    assert float(lhs) == pytest.approx(float(rhs), rel=1e-10)
+
+
+def test_vmap_over_args_equals_loop():
+    base = bvp_args()
+    batch = {k: v * jnp.array([0.9, 1.0, 1.1]) for k, v in base.items()}
+    vals, grads = jax.jit(jax.vmap(jax.value_and_grad(loss)))(batch)
+    for i in range(3):
+        a = {k: v[i] for k, v in batch.items()}
+        t = _tangent(1)
+        cY, cz = jnp.zeros((N, 2)), jnp.zeros((1,))
+        val, grad, *_ = everything(a, t, cY, cz)
+        assert float(vals[i]) == pytest.approx(float(val), rel=1e-12)
+        for k in base:
+            assert float(grads[k][i]) == pytest.approx(float(grad[k]), rel=1e-9, abs=1e-12), k
