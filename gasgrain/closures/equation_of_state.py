@@ -42,7 +42,7 @@ NEWTON_ITERATIONS = 30
 
 @jax.jit
 def cohesive_pressure_ratio(eps, a=COHESION_COEFFS[0], b=COHESION_COEFFS[1]):
-    r"""Cohesive pressure relative to the ideal pressure, $-P_{coh}/(\rho_s\epsilon\theta) = a\epsilon + b\epsilon^2$.
+    r"""Cohesive/ideal pressure $-P_{coh}/(\rho_s\epsilon\theta) = a\epsilon + b\epsilon^2$ [-].
 
     P2 Eq. 22, fitted to P2 Eq. 20. P2's conclusions: near zero below 5 % solids (0.059 at
     0.05) and "about 70 %" at 25 % (0.742 from the fit).
@@ -89,7 +89,7 @@ def gidaspow_huilin_compressibility(eps, g0, e=0.999, a=COHESION_COEFFS[0],
 
 
 def _reduced_pressure(kt, nu, e):
-    r"""$p/(\rho_s T) = \nu Z(\nu)$ of the model (all supported pressures are linear in $\rho_s T$)."""
+    r"""$p/(\rho_s T) = \nu Z(\nu)$ (every supported pressure is linear in $\rho_s T$)."""
     return kt.pressure(nu, 1.0, e, 1.0)
 
 
@@ -203,7 +203,8 @@ def solid_fraction_from_pressure(p, T, kt=None, e=1.0, rho_s=1.0):
     clipped regions the derivative is 0; values and gradients are finite everywhere.
 
     Derivatives come from a ``jax.custom_jvp`` (implicit function theorem):
-    $d\nu = (dp - \partial_T p\,dT - \partial_e p\,de - \partial_{\rho_s}p\,d\rho_s)/\partial_\nu p$,
+    $d\nu = (dp - \partial_T p\,dT - \partial_e p\,de - \partial_{\rho_s}p\,d\rho_s)
+    /\partial_\nu p$,
     so forward and reverse mode never differentiate through the iteration.
 
     Examples

@@ -132,11 +132,11 @@ class KineticTheory(eqx.Module):
 
     # --- conveniences ----------------------------------------------------------------------
     def r_diss(self, nu, **kwargs):
-        """Sangani et al. ``R_diss`` with this model's ``g0`` (kwargs of :func:`.sangani.r_diss`)."""
+        """Sangani et al. ``R_diss`` with this model's ``g0`` (kwargs of ``sangani.r_diss``)."""
         return _sangani.r_diss(nu, self.g0(nu), **kwargs)
 
     def solid_fraction(self, p, T, e=1.0, rho_s=1.0):
-        """Invert ``pressure`` for ``nu`` (:func:`.equation_of_state.solid_fraction_from_pressure`)."""
+        """Invert ``pressure`` for ``nu`` (``solid_fraction_from_pressure``)."""
         from .equation_of_state import solid_fraction_from_pressure
 
         return solid_fraction_from_pressure(p, T, self, e=e, rho_s=rho_s)

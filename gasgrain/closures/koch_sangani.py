@@ -50,7 +50,7 @@ BLENDS = ("tanh", "mfix", "none")
 
 @jax.jit
 def r_drag_dilute(nu):
-    r"""Dilute branch $R_{\mathrm{drag}}^{<}(\nu)$ [-] of Koch & Sangani (1999), fitted for $\nu < 0.4$.
+    r"""Dilute branch $R_{\mathrm{drag}}^{<}(\nu)$ [-] of Koch & Sangani (1999), for $\nu < 0.4$.
 
     $\sqrt\nu$ and $\nu\ln\nu$ use a double-where: finite value and gradient for $\nu > 0$,
     $R \to 1$ as $\nu \to 0$. The denominator stays above 0.1 on $[0, 1]$.
@@ -130,7 +130,7 @@ def r_drag(nu, *, blend="tanh", width=0.01):
 
 @functools.partial(jax.jit, static_argnames=('blend',))
 def drag_coefficient(nu, mu_g, d=1.0, *, blend="tanh", width=0.01):
-    r"""Interphase drag coefficient $\beta = 18\mu_g\nu(1 - \nu)^2R_{\mathrm{drag}}(\nu)/d^2$ [kg/(m³ s)].
+    r"""Drag coefficient $\beta = 18\mu_g\nu(1 - \nu)^2R_{\mathrm{drag}}/d^2$ [kg/(m³ s)].
 
     The drag force per unit volume on the solids is $\beta(u_g - u_s)$. PHYSICS.md §4.2 [R].
     In the dilute limit $\beta \to 18\mu_g\nu/d^2$, i.e. Stokes drag $3\pi\mu_g d$ per sphere

@@ -115,9 +115,9 @@ def shear_viscosity(nu, T, g0, e, rho_s=1.0, d=1.0, alpha=1.0):
 
 @jax.jit
 def bulk_viscosity(nu, T, g0, e, rho_s=1.0, d=1.0):
-    r"""Bulk viscosity $\lambda = \eta\mu_b = \frac{8}{3\sqrt\pi}\eta\rho_s d\nu^2 g_0 T^{1/2}$ [Pa s].
+    r"""Bulk viscosity $\lambda = \eta\mu_b = \frac{8\eta}{3\sqrt\pi}\rho_s d\nu^2 g_0\sqrt T$.
 
-    PHYSICS.md §3.2 [C1]; $\eta = (1 + e)/2$. Arguments as in :func:`shear_viscosity`.
+    [Pa s]. PHYSICS.md §3.2 [C1]; $\eta = (1 + e)/2$. Arguments as in :func:`shear_viscosity`.
 
     Examples
     --------

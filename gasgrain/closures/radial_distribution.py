@@ -212,7 +212,8 @@ def torquato(nu, nu_f=0.49, nu_c=0.64, smoothing=0.005):
         $(1 - w)\,g_{CS} + w\,g_{\mathrm{dense}}$, which is $C^\infty$. Both branches equal
         $g_{CS}(\nu_f)$ at $\nu_f$; the blend changes $g_0$ by at most about 0.1 % within a few
         $\delta$ of $\nu_f$ and by less than $10^{-12}$ relative beyond $15\delta$. A Python
-        ``0`` gives the original, kinked function.
+        ``0`` gives the original, kinked function. Static (a hashable Python number, not
+        traced).
 
     Returns
     -------

@@ -30,7 +30,7 @@ from .couette_residual import initial_guess, make_residual, ptc_mask, residual_p
 __all__ = ["CouetteResult", "continuation", "observables", "solve_couette", "solve_scene", "steady_state"]
 
 
-PTC_DT0 = 1e-2
+PTC_DT0 = 0.1
 
 
 def _solver_kwargs(model: CouetteModel):
@@ -117,8 +117,14 @@ def _validity_warnings(model, params, prof, wall) -> list[str]:
             f"nu reaches {nu.max():.3f}: Sangani's k1 fit turns negative above 0.471 and is"
             " untested above ~0.45 (PHYSICS.md §4.1)"
         )
-    if nu.max() > 0.6:
-        out.append(f"nu reaches {nu.max():.3f}, close to packing ({model.nu_max}): kinetic theory is stretched")
+    packing = float(model.kt.packing)
+    if nu.max() > 0.95 * packing:
+        where = float(np.asarray(prof["r_over_d"])[int(np.argmax(nu))])
+        out.append(
+            f"nu reaches {nu.max():.3f} at r/d = {where:.2f}, at or beyond random close packing"
+            f" ({packing}): the kinetic theory predicts a jammed layer there and is outside its"
+            " range (a g0 that diverges at packing, material.g0 = \"torquato\", keeps nu below it)"
+        )
     if model.effects.gas_dissipation and float(params.stokes) < 1.0:
         out.append("St < 1: Sangani et al. (1996) assume St >~ 1 (PHYSICS.md §4.1)")
     xi = np.abs(np.asarray(wall["v"]) / np.sqrt(np.asarray(wall["T_w"])))

@@ -113,6 +113,14 @@ class CouetteModel:
 
     @property
     def nu_max(self) -> float:
+        """Upper bound of the solid-fraction unknown: the singularity of the chosen g0.
+
+        Carnahan-Starling is finite up to nu = 1, so its solutions may exceed random close
+        packing (0.64); that is reported as a validity warning rather than hidden behind an
+        artificial bound that would leave the equations without a solution.
+        """
+        if self.kt.radial == "carnahan_starling":
+            return 1.0
         return float(self.kt.packing)
 
 

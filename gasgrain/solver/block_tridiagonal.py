@@ -66,7 +66,9 @@ def _pad_back(x):
 def _as_matrix_rhs(b, n, m):
     b = jnp.asarray(b)
     if b.shape[:2] != (n, m) or b.ndim not in (2, 3):
-        raise ValueError(f"right-hand side must have shape ({n}, {m}) or ({n}, {m}, r), got {b.shape}")
+        raise ValueError(
+            f"right-hand side must have shape ({n}, {m}) or ({n}, {m}, r), got {b.shape}"
+        )
     return (b[..., None], True) if b.ndim == 2 else (b, False)
 
 
@@ -131,7 +133,9 @@ class BlockTridiagonalLU(eqx.Module):
             x = jsl.lu_solve((lu, piv), w_i - L_i.T @ x_next, trans=1)
             return x, x
 
-        _, X = jax.lax.scan(bwd, jnp.zeros_like(B[0]), (self.lu, self.piv, self.lower, W), reverse=True)
+        _, X = jax.lax.scan(
+            bwd, jnp.zeros_like(B[0]), (self.lu, self.piv, self.lower, W), reverse=True
+        )
         return X[..., 0] if squeeze else X
 
 
@@ -162,7 +166,8 @@ def factor_block_tridiagonal(
     upper = jnp.asarray(upper, dtype)
     if diag.shape[0] == 1:
         lu, piv = jsl.lu_factor(diag[0])
-        return BlockTridiagonalLU(lu=lu[None], piv=piv[None], G=jnp.zeros_like(diag), lower=jnp.zeros_like(diag))
+        zeros = jnp.zeros_like(diag)
+        return BlockTridiagonalLU(lu=lu[None], piv=piv[None], G=zeros, lower=zeros)
 
     def step(G_prev, inp):
         D_i, L_prev, U_i = inp
@@ -200,7 +205,7 @@ class BorderedLU(eqx.Module):
 
     @eqx.filter_jit
     def solve(self, b_loc: Float[Array, "n m"], b_glob: Float[Array, " k"]) -> tuple[Array, Array]:
-        """Solve ``J (x, z) = (b_loc, b_glob)``; returns ``(x, z)`` of shapes ``(n, m)``, ``(k,)``."""
+        """Solve ``J (x, z) = (b_loc, b_glob)``; returns ``x`` (n, m) and ``z`` (k,)."""
         y = self.tri.solve(b_loc)
         if self.S_lu.shape[0] == 0:
             return y, jnp.zeros((0,), y.dtype)
@@ -215,7 +220,9 @@ class BorderedLU(eqx.Module):
         k = self.S_lu.shape[0]
         if k == 0:
             return self.tri.solve_transpose(b_loc), jnp.zeros((0,), self.S_lu.dtype)
-        rhs = jnp.concatenate([jnp.asarray(b_loc)[..., None], jnp.moveaxis(self.row, 0, -1)], axis=-1)
+        rhs = jnp.concatenate(
+            [jnp.asarray(b_loc)[..., None], jnp.moveaxis(self.row, 0, -1)], axis=-1
+        )
         sol = self.tri.solve_transpose(rhs)  # [A^{-T} b, A^{-T} R^T]
         y, W = sol[..., 0], sol[..., 1:]
         z = jsl.lu_solve(

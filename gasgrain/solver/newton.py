@@ -203,7 +203,8 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver):
         dt = jnp.where(use_ptc, dt_ser, dt)
         return Y, z, F_loc, F_glob, fnew, step, result, done, history, dt
 
-    Y, z, F_loc, F_glob, fnorm, step, result, done, history, _ = jax.lax.while_loop(cond, body, init)
+    final = jax.lax.while_loop(cond, body, init)
+    Y, z, F_loc, F_glob, fnorm, step, result, done, history, _ = final
     result = RESULTS.where(done, result, RESULTS.max_steps_reached)
     return NewtonSolution(Y=Y, z=z, result=result, steps=step, residual_norm=fnorm,
                           residual_history=history)
@@ -276,7 +277,9 @@ def solve_structured(
     if linear_solver not in ("structured", "dense"):
         raise ValueError(f"linear_solver must be 'structured' or 'dense', got {linear_solver!r}")
     if jnp.ndim(Y0) != 2 or jnp.ndim(z0) != 1:
-        raise ValueError(f"Y0 must have shape (n, m) and z0 shape (k,), got {jnp.shape(Y0)}, {jnp.shape(z0)}")
+        raise ValueError(
+            f"Y0 must have shape (n, m) and z0 shape (k,), got {jnp.shape(Y0)}, {jnp.shape(z0)}"
+        )
     dtype = jnp.result_type(Y0, z0, float)
     Y0 = jnp.asarray(Y0, dtype)
     z0 = jnp.asarray(z0, dtype)

@@ -58,21 +58,37 @@ import functools
 
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import erf, erfc, i0e, i1e
+from jax.scipy.special import erf, erfc
 
 
 _INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
 # Normal speeds above W_CAP (in units of sqrt(T)) never matter for |xi| <= ~900.
 W_CAP = 1.0e3
 _RICE_HALF_WIDTH = 9.0
-# Power series of I0, I1 in y = x^2/4 (highest power first), used for |x| < _SERIES_MAX
-_SERIES_MAX = 5.0
-_K = np.arange(22)
-_I0_COEF = (1.0 / np.array([float(np.prod(np.arange(1, k + 1))) ** 2 for k in _K]))[::-1]
-_I1_COEF = (
-    1.0 / np.array([float(np.prod(np.arange(1, k + 1))) * float(np.prod(np.arange(1, k + 2)))
-                    for k in _K])
-)[::-1]
+# Modified Bessel functions I0, I1 without jax.scipy's i0e/i1e (kink at 0, large graphs):
+# power series in y = x^2/4 for |x| < _BESSEL_SWITCH (33 terms: relative error < 5e-15), and
+# the Hankel asymptotic series of exp(-|x|) I_nu(|x|) in 1/|x| beyond (21 terms: < 1e-15).
+# Coefficients are listed highest power first (Horner).
+_BESSEL_SWITCH = 20.0
+_N_SERIES, _N_ASYM = 33, 21
+
+
+def _fact(k):
+    return float(np.prod(np.arange(1, k + 1, dtype=float)))
+
+
+_I0_SERIES = tuple(1.0 / _fact(k) ** 2 for k in range(_N_SERIES))[::-1]
+_I1_SERIES = tuple(1.0 / (_fact(k) * _fact(k + 1)) for k in range(_N_SERIES))[::-1]
+
+
+def _hankel(order):
+    c = [1.0]
+    for k in range(1, _N_ASYM):
+        c.append(c[-1] * ((2 * k - 1) ** 2 - 4.0 * order * order) / (8.0 * k))
+    return tuple(c)[::-1]
+
+
+_I0_ASYM, _I1_ASYM = _hankel(0), _hankel(1)
 
 
 @functools.lru_cache(maxsize=None)
@@ -112,7 +128,7 @@ def upper_moments(h, a):
 
 def _horner(coef, y):
     """Polynomial with Python-float coefficients (highest power first), unrolled."""
-    out = jnp.full_like(y, float(coef[0]))
+    out = jnp.full_like(y, coef[0])
     for c in coef[1:]:
         out = out * y + float(c)
     return out
@@ -122,24 +138,27 @@ def rice_densities(r, b):
     r"""Rice density of :math:`r = |g|`, :math:`g \sim N((b, 0), I)`, and its first moment in angle.
 
     Returns :math:`r e^{-(r^2+b^2)/2}(I_0(rb), I_1(rb))`, i.e. the density and the density times
-    :math:`\langle\cos\varphi\,|\,r\rangle`. For :math:`|rb| < 5` the Bessel functions are
-    their power series in :math:`(rb)^2` (smooth and even/odd, so the derivative in ``b`` is
-    exact at ``b = 0``: ``jax.scipy.special.i0e`` has a kink at 0 whose one-sided
-    convention differs from ``jnp.abs``); beyond, the exponentially scaled forms
-    ``i0e``, ``i1e`` with :math:`e^{-(r-|b|)^2/2}` (there ``b != 0``).
+    :math:`\langle\cos\varphi\,|\,r\rangle` (``r > 0``, ``b`` of any sign). For
+    :math:`|rb| < 20` the Bessel functions are their power series in :math:`(rb)^2`: smooth
+    and even/odd in ``b``, so the derivative in ``b`` is exact at ``b = 0``
+    (``jax.scipy.special.i0e`` has a kink at 0 whose derivative convention there differs from
+    that of ``jnp.abs``). Beyond, :math:`e^{-(r-|b|)^2/2}` times the Hankel asymptotic series of
+    :math:`e^{-x}I_\nu(x)` (there ``b != 0``). Relative error below 5e-15 everywhere.
     """
     x = r * b
-    small = jnp.abs(x) < _SERIES_MAX
+    small = jnp.abs(x) < _BESSEL_SWITCH
     xs = jnp.where(small, x, 0.0)
     y = 0.25 * xs * xs
-    i0s = _horner(_I0_COEF, y)
-    i1s = 0.5 * xs * _horner(_I1_COEF, y)
     g_small = r * jnp.exp(-0.5 * (r * r + b * b))
-    xl = jnp.where(small, _SERIES_MAX, x)
+    d0_small = g_small * _horner(_I0_SERIES, y)
+    d1_small = g_small * 0.5 * xs * _horner(_I1_SERIES, y)
+    xl = jnp.where(small, _BESSEL_SWITCH, jnp.abs(x))
     bl = jnp.where(small, 1.0, jnp.abs(b))
-    g_large = r * jnp.exp(-0.5 * (r - bl) ** 2)
-    d0 = jnp.where(small, g_small * i0s, g_large * i0e(xl))
-    d1 = jnp.where(small, g_small * i1s, g_large * i1e(xl))
+    sgn = jnp.where(b < 0, -1.0, 1.0)
+    z = 1.0 / xl
+    g_large = r * jnp.exp(-0.5 * (r - bl) ** 2) / jnp.sqrt(2.0 * np.pi * xl)
+    d0 = jnp.where(small, d0_small, g_large * _horner(_I0_ASYM, z))
+    d1 = jnp.where(small, d1_small, sgn * g_large * _horner(_I1_ASYM, z))
     return d0, d1
 
 
@@ -166,16 +185,18 @@ def friction_terms(a, b, e, mu, beta0, n_r):
     In polar coordinates :math:`(r, \varphi)` of :math:`g_t = (g_1, g_2)` the angle is
     integrated in closed form: the density of :math:`r` is Rice,
     :math:`r e^{-(r^2+b^2)/2} I_0(rb)`, and :math:`\langle\cos\varphi\,|\,r\rangle = I_1/I_0`
-    (:func:`rice_densities`: series at small :math:`rb`, exponentially scaled Bessel
-    functions beyond, finite for any :math:`rb`). The
+    (:func:`rice_densities`: power series at small :math:`rb`, Hankel's asymptotic series
+    beyond, finite for any :math:`rb`). The
     normal speed is integrated in closed form as well (moments of the truncated Gaussian on
     :math:`[0, w^*]` = sliding and :math:`[w^*, \infty)` = sticking,
     :math:`w^* = \alpha r/(\mu(1+e))`). What is left, a smooth (analytic) function of ``r``,
     is integrated with Gauss–Legendre on
     :math:`[\max(0, \sqrt{b^2+1} - L - 1), \sqrt{b^2+1} + L]`, ``L = 9``
-    (the Rice tail beyond is below 1e-17). Against a scipy ``quad`` reference the relative
-    error is below 1e-9 for ``mu >= 0.1`` and about 1e-6 at worst (``mu ~ 0.02``, where the
-    stick/slip switch sits at small ``r``) with ``n_r = 32``.
+    (the Rice tail beyond is below 1e-17). Against a scipy ``quad`` reference (direct
+    ``min`` of the two impulses, split at the switch) the relative error with ``n_r = 32`` is
+    about 2e-9 for ``mu >= 0.05`` and 1.5e-6 at ``mu = 0.02`` (the switch then sits at small
+    ``r``, where the frictional terms are themselves small); 1e-5 with ``n_r = 24``, below
+    3e-9 with ``n_r = 48``.
     """
     t, wt = legendre_unit(n_r)
     nd = jnp.ndim(a)

@@ -104,7 +104,7 @@ def slip_coefficient(theta_b):
 
 
 def dissipation_coefficient(theta_b):
-    r""":math:`\theta_b/\sin\theta_b`: small-slip dissipation of a bumpy wall per unit of a flat one.
+    r""":math:`\theta_b/\sin\theta_b`: small-slip dissipation, bumpy wall over flat wall.
 
     .. math:: \frac{D}{N\sqrt T} = (1 - e_w)\sqrt{\frac{2}{\pi}}\,\frac{\theta_b}{\sin\theta_b}
         + O(v^2/T)
@@ -172,7 +172,8 @@ def bumpy_wall_ratios(
         Relative error of the frictionless part below 1e-12 for :math:`|\xi| \le 50` at 24.
     n_r : int (static)
         Gauss–Legendre nodes in the tangential contact speed (friction only; see
-        :func:`gasgrain.walls._collision.friction_terms`: 1e-9 typical, 1e-6 worst at 32).
+        :func:`gasgrain.walls._collision.friction_terms`: relative error of the frictional terms
+        about 2e-9 at 32 for ``mu_w >= 0.05``, 1.5e-6 at ``mu_w = 0.02``).
 
     Returns
     -------

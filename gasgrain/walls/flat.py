@@ -25,7 +25,8 @@ Models
     :math:`\xi`), so that the Newton residual stays differentiable at zero slip.
 ``"sticking"`` ([R], PHYSICS §6.2 "all sticking")
     :math:`S/N = \tfrac27(1+\beta_0)\sqrt{2/\pi}\,\xi/(1+e_w)`; with the same Maxwellian,
-    :math:`D/(N\sqrt T) = (1-e_w)\sqrt{2/\pi} + \tfrac27(1-\beta_0^2)(\xi^2+2)/((1+e_w)\sqrt{2\pi})`.
+    :math:`D/(N\sqrt T) = (1-e_w)\sqrt{2/\pi}
+    + \tfrac27(1-\beta_0^2)(\xi^2+2)/((1+e_w)\sqrt{2\pi})`.
     It is the :math:`\mu_w \to \infty` limit of ``"quadrature"``.
 
 Agreement of ``"sliding"`` and ``"quadrature"``: all contacts slide when the tangential speed
@@ -128,5 +129,7 @@ def flat_wall_ratios(
             xi_f * xi_f + 2.0
         ) / ((1.0 + e_f) * np.sqrt(2.0 * np.pi))
     else:
-        raise ValueError(f"unknown flat-wall model {model!r}; use 'quadrature', 'sliding' or 'sticking'")
+        raise ValueError(
+            f"unknown flat-wall model {model!r}; use 'quadrature', 'sliding' or 'sticking'"
+        )
     return s.reshape(shape), d.reshape(shape)

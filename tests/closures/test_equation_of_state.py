@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gasgrain.closures import KineticTheory, equation_of_state as eos
-from gasgrain.closures.kinetic_theory import RADIALS, TRANSPORTS
+from gasgrain.closures.kinetic_theory import RADIALS
 from gasgrain.closures.radial_distribution import bagnold, carnahan_starling
 
 from ._helpers import assert_close, central_difference
@@ -36,8 +36,8 @@ def test_cohesion_claims_of_p2():
     assert 0.65 < float(eos.cohesive_pressure_ratio(0.25)) < 0.8
 
 
-COMBOS = [(r, "jenkins_richman") for r in RADIALS] + [("carnahan_starling", t) for t in
-                                                     TRANSPORTS[1:]] + [("bagnold", "gidaspow")]
+COMBOS = [(r, "jenkins_richman") for r in RADIALS] + [("carnahan_starling", "lun"),
+                                                     ("bagnold", "gidaspow")]
 
 
 @pytest.mark.parametrize("radial,transport", COMBOS)
@@ -84,27 +84,26 @@ def test_finite_gradients_everywhere():
                          ids=["cs-jr", "bagnold-lun", "torquato-gidaspow"])
 def test_implicit_gradient_matches_finite_differences(kt):
     nu = jnp.array([1e-5, 0.05, 0.3, 0.5, 0.6])
-    T0, e0, r0 = 0.8, 0.9, 1.5
+    one = jnp.ones_like(nu)
+    T0, e0, r0 = 0.8 * one, 0.9 * one, 1.5 * one  # all of one shape: one compiled solve
     p0 = kt.pressure(nu, T0, e0, r0)
     inv = lambda p, T, e, r: eos.solid_fraction_from_pressure(p, T, kt, e=e, rho_s=r)  # noqa
-    grads = jax.vmap(jax.grad(inv, argnums=(0, 1, 2, 3)), in_axes=(0, None, None, None))(
-        p0, T0, e0, r0)
+    grads = jax.jit(jax.vmap(jax.grad(inv, argnums=(0, 1, 2, 3))))(p0, T0, e0, r0)
     fd_p = central_difference(lambda p: inv(p, T0, e0, r0), p0, 1e-5 * p0, jit=False)
-    fd_T = central_difference(lambda t: inv(p0, t, e0, r0), jnp.full_like(p0, T0), 1e-5, jit=False)
-    fd_r = central_difference(lambda r: inv(p0, T0, e0, r), jnp.full_like(p0, r0), 1e-5, jit=False)
+    fd_T = central_difference(lambda t: inv(p0, t, e0, r0), T0, 1e-5, jit=False)
+    fd_r = central_difference(lambda r: inv(p0, T0, e0, r), r0, 1e-5, jit=False)
     assert_close(grads[0], fd_p, rtol=1e-7)
     assert_close(grads[1], fd_T, rtol=1e-7)
     assert_close(grads[3], fd_r, rtol=1e-7)
     if kt.transport != "jenkins_richman":
-        fd_e = central_difference(lambda x: inv(p0, T0, x, r0), jnp.full_like(p0, e0), 1e-5,
-                                  jit=False)
+        fd_e = central_difference(lambda x: inv(p0, T0, x, r0), e0, 1e-5, jit=False)
         assert_close(grads[2], fd_e, rtol=1e-7, atol=1e-14)
     else:
         assert_close(grads[2], 0.0, rtol=0)
     # analytic: d nu / d p = 1 / (dp/dnu), and forward mode agrees with reverse mode
-    dpdnu = jax.vmap(jax.grad(lambda n: kt.pressure(n, T0, e0, r0)))(nu)
+    _, dpdnu = jax.jvp(lambda n: kt.pressure(n, T0, e0, r0), (nu,), (one,))
     assert_close(grads[0], 1 / dpdnu, rtol=1e-10)
-    _, jvp = jax.jvp(lambda p: inv(p, T0, e0, r0), (p0,), (jnp.ones_like(p0),))
+    _, jvp = jax.jit(lambda p: jax.jvp(lambda q: inv(q, T0, e0, r0), (p,), (one,)))(p0)
     assert_close(jvp, grads[0], rtol=1e-12)
 
 

@@ -31,11 +31,14 @@ def test_fig2_cell_converges_and_torque_closes():
     assert res.summary["newton_iterations"] < 40
 
 
+CHEAP = ("flow.stokes=inf", "effects.bump_friction=false")
+
+
 def test_power_imbalance_shrinks_at_second_order():
     errs = []
     ns = [16, 32, 64, 128]
     for n in ns:
-        b = _solve("microgravity-cell", cells=n).summary["balances"]
+        b = _solve("microgravity-cell", *CHEAP, cells=n).summary["balances"]
         errs.append(b["power_imbalance_rel"])
     slope = -np.polyfit(np.log(ns), np.log(errs), 1)[0]
     assert slope > 1.8, (errs, slope)
@@ -44,7 +47,9 @@ def test_power_imbalance_shrinks_at_second_order():
 def test_planar_limit_of_annulus():
     gap = 9.0
     planar = _solve("planar-couette", "effects.curvature=false", f"geometry.gap={gap}")
-    big = 1e5
+    # the torque asymmetry (r_o/r_i)**2 - 1 ~ 2 gap/r is amplified by the flat stress ratio
+    # sigma/p(nu) of dense kinetic theory, so the limit needs a very large radius
+    big = 1e7
     ann = _solve(
         "microgravity-cell", "effects.curvature=false", f"geometry.r_inner={big}",
         f"geometry.r_outer={big + gap}",

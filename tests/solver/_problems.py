@@ -22,13 +22,12 @@ import jax.numpy as jnp
 
 
 def bvp_args(**overrides):
-    args = dict(
-        alpha=jnp.asarray(0.5), c=jnp.asarray(2.0), kappa=jnp.asarray(1.5), beta=jnp.asarray(0.7),
-        amp=jnp.asarray(3.0), target=jnp.asarray(0.4), uL=jnp.asarray(0.2), uR=jnp.asarray(-0.1),
-        vL=jnp.asarray(0.5), vR=jnp.asarray(1.0),
-    )
-    args.update({k: jnp.asarray(v) for k, v in overrides.items()})
-    return args
+    """Parameters of ``bvp`` as float64 scalars (not weakly typed, so that perturbed copies
+    reuse the same compiled programs)."""
+    args = dict(alpha=0.5, c=2.0, kappa=1.5, beta=0.7, amp=3.0, target=0.4, uL=0.2, uR=-0.1,
+                vL=0.5, vR=1.0)
+    args.update(overrides)
+    return {k: jnp.asarray(v, dtype=jnp.float64) for k, v in args.items()}
 
 
 def bvp(Y, z, args):

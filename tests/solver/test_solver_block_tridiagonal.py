@@ -5,7 +5,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gasgrain.solver import BorderedBlockTridiagonal, factor_block_tridiagonal, factor_bordered, solve_bordered
+from gasgrain.solver import (
+    BorderedBlockTridiagonal,
+    factor_block_tridiagonal,
+    factor_bordered,
+    solve_bordered,
+)
 
 
 def _matrix(rng, n, m, k, dominant):
@@ -54,7 +59,8 @@ def test_bordered_solve_matches_dense(n, m, k, dominant):
     assert cond < 1e5  # the non-dominant cases are still well conditioned
     if not dominant:
         blocks = np.asarray(J.diag)
-        offs = np.abs(np.asarray(J.lower)).sum(-1).sum(0) + np.abs(np.asarray(J.upper)).sum(-1).sum(0)
+        offs = (np.abs(np.asarray(J.lower)).sum(-1).sum(0)
+                + np.abs(np.asarray(J.upper)).sum(-1).sum(0))
         assert np.any(np.abs(np.einsum("iaa->ia", blocks)).ravel() < offs.ravel().max())
     rhs = np.concatenate([b.ravel(), g])
     ref = np.linalg.solve(D, rhs)
@@ -86,9 +92,10 @@ def test_tridiagonal_multiple_rhs_and_transpose():
     lu = factor_block_tridiagonal(J.lower, J.diag, J.upper)
     B = rng.normal(size=(n, m, r))
     X = lu.solve(jnp.asarray(B))
-    np.testing.assert_allclose(np.reshape(X, (n * m, r)), np.linalg.solve(A, B.reshape(n * m, r)), atol=1e-11)
+    Bf = B.reshape(n * m, r)
+    np.testing.assert_allclose(np.reshape(X, (n * m, r)), np.linalg.solve(A, Bf), atol=1e-11)
     XT = lu.solve_transpose(jnp.asarray(B))
-    np.testing.assert_allclose(np.reshape(XT, (n * m, r)), np.linalg.solve(A.T, B.reshape(n * m, r)), atol=1e-11)
+    np.testing.assert_allclose(np.reshape(XT, (n * m, r)), np.linalg.solve(A.T, Bf), atol=1e-11)
     with pytest.raises(ValueError):
         lu.solve(jnp.ones((n, m + 1)))
 

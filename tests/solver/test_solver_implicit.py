@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gasgrain.solver import RESULTS, steady_state
+from gasgrain.solver import RESULTS, implicit_root, steady_state
 
 from ._problems import bvp, bvp_args, bvp_guess
 
@@ -28,10 +28,14 @@ def loss(args):
 
 @jax.jit
 def everything(args, tangent, cot_Y, cot_z):
-    (Y, z), (dY, dz) = jax.jvp(solution, (args,), (tangent,))
-    _, vjp = jax.vjp(solution, args)
-    (bar,) = vjp((cot_Y, cot_z))
-    return loss(args), jax.grad(loss)(args), jax.jacfwd(loss)(args), dY, dz, bar
+    """One Newton solve; forward mode by jax.linearize (the custom_jvp rule), reverse mode by
+    transposing that linear map, which is how jax.grad differentiates steady_state."""
+    (Y, z), lin = jax.linearize(solution, args)
+    dY, dz = lin(tangent)
+    (bar,) = jax.linear_transpose(lin, args)((cot_Y, cot_z))
+    (grad,) = jax.linear_transpose(lin, args)((W, jnp.array([0.3])))
+    jacf = jax.jacfwd(lambda a: implicit_root(bvp, Y, z, a))(args)
+    return jnp.sum(W * Y) + 0.3 * z[0], grad, jacf, dY, dz, bar
 
 
 def _tangent(seed):
@@ -61,7 +65,9 @@ def test_grad_matches_central_differences(derivs):
     for k in args:
         fd = (loss({**args, k: args[k] + eps}) - loss({**args, k: args[k] - eps})) / (2 * eps)
         assert float(grad[k]) == pytest.approx(float(fd), rel=1e-6, abs=1e-9), k
-        assert float(jacf[k]) == pytest.approx(float(grad[k]), rel=1e-12, abs=1e-14), k
+        # jacfwd (forward mode, batched custom_jvp) == reverse mode
+        djac = jnp.sum(W * jacf[0][k]) + 0.3 * jacf[1][k][0]
+        assert float(djac) == pytest.approx(float(grad[k]), rel=1e-12, abs=1e-14), k
 
 
 def test_jvp_matches_central_differences(derivs):
@@ -86,14 +92,14 @@ def test_forward_equals_reverse_dot_product(derivs):
     assert float(lhs) == pytest.approx(float(rhs), rel=1e-10)
 
 
-def test_vmap_over_args_equals_loop():
+def test_jit_vmap_grad_equals_loop(derivs):
+    """jax.grad itself, jitted and vmapped over args, against the unbatched derivatives."""
     base = bvp_args()
     batch = {k: v * jnp.array([0.9, 1.0, 1.1]) for k, v in base.items()}
     vals, grads = jax.jit(jax.vmap(jax.value_and_grad(loss)))(batch)
+    _, t, cY, cz, _ = derivs
     for i in range(3):
         a = {k: v[i] for k, v in batch.items()}
-        t = _tangent(1)
-        cY, cz = jnp.zeros((N, 2)), jnp.zeros((1,))
         val, grad, *_ = everything(a, t, cY, cz)
         assert float(vals[i]) == pytest.approx(float(val), rel=1e-12)
         for k in base:

@@ -29,12 +29,14 @@ def _generic(Y, z, args):
     idx = jnp.arange(Y.shape[0], dtype=Y.dtype)[:, None]
     F_loc = (jnp.tanh(Y @ W0) * (1.0 + idx) + jnp.sin(Ym @ W1) + (Yp**2) @ W2
              + jnp.cos(Y[:, :1] * z[None, :]) @ Wz)
-    F_glob = jnp.exp(-jnp.sum(R * Y[None], axis=(1, 2)) / Y.size) * z + jnp.sum(Y**3) * jnp.array([1.0, -2.0])
+    F_glob = (jnp.exp(-jnp.sum(R * Y[None], axis=(1, 2)) / Y.size) * z
+              + jnp.sum(Y**3) * jnp.array([1.0, -2.0]))
     return F_loc, F_glob
 
 
 def _generic_args(rng, m=3, k=2, n=8):
-    return tuple(jnp.asarray(rng.normal(size=s)) for s in [(m, m), (m, m), (m, m), (k, m), (k, n, m)])
+    shapes = [(m, m), (m, m), (m, m), (k, m), (k, n, m)]
+    return tuple(jnp.asarray(rng.normal(size=s)) for s in shapes)
 
 
 @pytest.mark.parametrize("n", [1, 2, 7])
@@ -45,7 +47,8 @@ def test_generic_assembly_matches_jacfwd(n):
     z = jnp.asarray(rng.normal(size=(2,)))
     J = structured_jacobian(_generic, Y, z, args)
     assert J.lower.shape == (n - 1, 3, 3) and J.col.shape == (n, 3, 2) and J.row.shape == (2, n, 3)
-    np.testing.assert_allclose(J.to_dense(), _dense_jacobian(_generic, Y, z, args), rtol=0, atol=1e-12)
+    ref = _dense_jacobian(_generic, Y, z, args)
+    np.testing.assert_allclose(J.to_dense(), ref, rtol=0, atol=1e-12)
 
 
 def test_bvp_assembly_matches_jacfwd_and_value():
@@ -61,7 +64,8 @@ def test_bvp_assembly_matches_jacfwd_and_value():
     np.testing.assert_allclose(J.to_dense(), _dense_jacobian(bvp, Y, z, args), rtol=0, atol=1e-12)
     # the z column enters every interior equation: dF_u/dz = -h, dF_v/dz = -h/2
     h = 1.0 / (n - 2)
-    np.testing.assert_allclose(J.col[1:-1, :, 0], jnp.broadcast_to(jnp.array([-h, -h / 2]), (n - 2, 2)))
+    expected = jnp.broadcast_to(jnp.array([-h, -h / 2]), (n - 2, 2))
+    np.testing.assert_allclose(J.col[1:-1, :, 0], expected)
 
 
 def test_no_global_unknowns_and_jit_vmap():
@@ -75,10 +79,13 @@ def test_no_global_unknowns_and_jit_vmap():
 
     J = structured_jacobian(fn, Y, jnp.zeros((0,)), args)
     assert J.corner.shape == (0, 0)
-    np.testing.assert_allclose(J.to_dense(), _dense_jacobian(fn, Y, jnp.zeros((0,)), args), atol=1e-14)
+    ref = _dense_jacobian(fn, Y, jnp.zeros((0,)), args)
+    np.testing.assert_allclose(J.to_dense(), ref, atol=1e-14)
     # vmap over args (inside the function's own jit) gives the same blocks as separate calls
     s = jnp.array([0.2, -0.4])
-    Jv = jax.vmap(lambda s_: structured_jacobian(arctan_problem, Y, jnp.ones(1), {**args, "s": s_}))(s)
+    Jv = jax.vmap(
+        lambda s_: structured_jacobian(arctan_problem, Y, jnp.ones(1), {**args, "s": s_})
+    )(s)
     for i in range(2):
         Je = structured_jacobian(arctan_problem, Y, jnp.ones(1), {**args, "s": s[i]})
         for a, c in zip(jax.tree.leaves(Jv), jax.tree.leaves(Je)):
@@ -87,8 +94,10 @@ def test_no_global_unknowns_and_jit_vmap():
 
 def _random_matrix(rng, n, m, k):
     return BorderedBlockTridiagonal(
-        lower=jnp.asarray(rng.normal(size=(n - 1, m, m))), diag=jnp.asarray(rng.normal(size=(n, m, m))),
-        upper=jnp.asarray(rng.normal(size=(n - 1, m, m))), col=jnp.asarray(rng.normal(size=(n, m, k))),
+        lower=jnp.asarray(rng.normal(size=(n - 1, m, m))),
+        diag=jnp.asarray(rng.normal(size=(n, m, m))),
+        upper=jnp.asarray(rng.normal(size=(n - 1, m, m))),
+        col=jnp.asarray(rng.normal(size=(n, m, k))),
         row=jnp.asarray(rng.normal(size=(k, n, m))), corner=jnp.asarray(rng.normal(size=(k, k))))
 
 

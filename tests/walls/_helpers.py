@@ -31,7 +31,7 @@ def _bumpy(friction, large_slip):
         return bumpy_wall_ratios(xi, e_w=e, theta_b=th, mu_w=mu, beta0_w=b0,
                                  friction=friction, large_slip=large_slip)
 
-    return _compile(f)
+    return _compile(f, derivatives=large_slip)
 
 
 @functools.lru_cache(maxsize=None)
@@ -39,53 +39,57 @@ def _flat(model):
     def f(xi, e, mu, b0):
         return flat_wall_ratios(xi, e_w=e, mu_w=mu, beta0_w=b0, model=model)
 
-    return _compile(f)
+    return _compile(f, derivatives=True)
 
 
-def _compile(f):
-    """(values, elementwise partial derivatives) compiled once each.
+def _compile(f, derivatives):
+    """One compiled program per configuration.
 
-    The outputs depend elementwise on the inputs, so the forward-mode derivative along
-    ``ones`` in one argument gives every element's partial derivative; all arguments are
-    done at once with a JVP vmapped over one-hot tangents (one compiled program).
+    With ``derivatives``: the values and, since the outputs depend elementwise on the inputs,
+    every element's partial derivatives, from one forward-mode JVP per argument (tangent
+    ``ones`` in that argument), vmapped over the one-hot tangents. Otherwise the values only.
     """
-    val = jax.jit(f)
     nargs = f.__code__.co_argcount
+    if not derivatives:
+        val = jax.jit(f)
+        return lambda *p: (val(*p), None)
 
-    def derivs(*p):
-        onehot = jnp.eye(nargs)
-
+    def program(*p):
         def along(row):
-            return jax.jvp(f, p, tuple(row[i] * jnp.ones_like(x) for i, x in enumerate(p)))[1]
+            return jax.jvp(f, p, tuple(row[i] * jnp.ones_like(x) for i, x in enumerate(p)))
 
-        ds, dd = jax.vmap(along)(onehot)  # (nargs, NPAD) each
-        return [(ds[k], dd[k]) for k in range(nargs)]
+        values, tangents = jax.vmap(along)(jnp.eye(nargs))
+        return tuple(v[0] for v in values), tangents  # tangents: (ds, dd), each (nargs, NPAD)
 
-    return val, jax.jit(derivs)
+    return jax.jit(program)
 
 
-def _run(fns, args, which):
+def _run(fn, args, which):
     shape, n, p = _pad(args)
-    out = fns[which](*[jnp.asarray(x) for x in p])
-    if which == 0:
-        return [np.asarray(o)[:n].reshape(shape) for o in out]
-    # derivatives: list over arguments of (ds, dd) -> (ds/dargs, dd/dargs)
-    return tuple([np.asarray(o[j])[:n].reshape(shape) for o in out] for j in range(2))
+    values, tangents = fn(*[jnp.asarray(x) for x in p])
+
+    def cut(x):
+        return np.asarray(x)[:n].reshape(shape)
+
+    if which == "value":
+        return tuple(cut(o) for o in values)
+    # (ds/dargs, dd/dargs), each a list over the arguments
+    return tuple([cut(t[k]) for k in range(len(p))] for t in tangents)
 
 
 def bumpy(xi, e_w, theta_b, mu_w=0.0, beta0_w=0.0, friction=False, large_slip=True):
     """(s_ratio, d_ratio) as numpy arrays of the broadcast shape."""
-    return tuple(_run(_bumpy(friction, large_slip), (xi, e_w, theta_b, mu_w, beta0_w), 0))
+    return _run(_bumpy(friction, large_slip), (xi, e_w, theta_b, mu_w, beta0_w), "value")
 
 
-def bumpy_grads(xi, e_w, theta_b, mu_w=0.0, beta0_w=0.0, friction=False, large_slip=True):
+def bumpy_grads(xi, e_w, theta_b, mu_w=0.0, beta0_w=0.0, friction=False):
     """Elementwise partial derivatives: (ds/dparams, dd/dparams), params in call order."""
-    return _run(_bumpy(friction, large_slip), (xi, e_w, theta_b, mu_w, beta0_w), 1)
+    return _run(_bumpy(friction, True), (xi, e_w, theta_b, mu_w, beta0_w), "jac")
 
 
 def flat(xi, e_w, mu_w, beta0_w, model="quadrature"):
-    return tuple(_run(_flat(model), (xi, e_w, mu_w, beta0_w), 0))
+    return _run(_flat(model), (xi, e_w, mu_w, beta0_w), "value")
 
 
 def flat_grads(xi, e_w, mu_w, beta0_w, model="quadrature"):
-    return _run(_flat(model), (xi, e_w, mu_w, beta0_w), 1)
+    return _run(_flat(model), (xi, e_w, mu_w, beta0_w), "jac")

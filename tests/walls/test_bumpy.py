@@ -278,7 +278,7 @@ def test_jit_vmap_broadcast_equivalence():
         return bumpy_wall_ratios(x, e_w=ee, theta_b=TH_HALF, mu_w=0.2, beta0_w=0.4,
                                  friction=friction)
 
-    # vmap (friction on) against the padded 1-D evaluation
+    # jit(vmap(vmap(scalar call))) with friction against the padded batched evaluation
     vm = jax.jit(jax.vmap(jax.vmap(lambda x, ee: f(x, ee, True), (None, 0)), (0, None)))(xi, e)
     ref = ratios(xi[:, None], e[None, :], TH_HALF, 0.2, 0.4, friction=True)
     for a, b in zip(vm, ref):
