@@ -20,6 +20,11 @@ SUBCOMMANDS = {
     "scenes": "gasgrain.cli.solve",
     "solve": "gasgrain.cli.solve",
     "riser": "gasgrain.cli.riser",
+    # inverse problems (each module registers its own subcommands)
+    "figure": "gasgrain.cli.figure",
+    "sensitivity": "gasgrain.cli.inference",
+    "fit": "gasgrain.cli.inference",
+    "synth": "gasgrain.cli.inference",
 }
 
 
@@ -27,7 +32,8 @@ class _Parser(argparse.ArgumentParser):
     """argparse that raises :class:`UserError` instead of printing usage and exiting."""
 
     def error(self, message):
-        raise UserError(f"{self.prog}: {message}")
+        sub = self.prog.removeprefix("gasgrain").strip()
+        raise UserError(f"{sub}: {message}" if sub else message)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -16,6 +16,7 @@ import functools
 import math
 import time
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -30,7 +31,8 @@ from .couette_residual import initial_guess, make_residual, ptc_mask, residual_p
 __all__ = ["CouetteResult", "continuation", "observables", "solve_couette", "solve_scene", "steady_state"]
 
 
-PTC_DT0 = 0.1
+PTC_DT0 = 0.1  # pseudo time step of a cold start (scaled residual units)
+PTC_DT0_WARM = 1e3  # warm starts: essentially Newton, the pseudo-time shift only as a safeguard
 
 
 def _solver_kwargs(model: CouetteModel):
@@ -42,13 +44,16 @@ def _solver_kwargs(model: CouetteModel):
     )
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=32)
 def _compiled(model: CouetteModel):
+    """Jitted residual, solver and initial guess of one model structure (cached on
+    :attr:`CouetteModel.key`; parameters and the pseudo time step are traced)."""
     fn = make_residual(model)
+    kw = _solver_kwargs(model)
 
     @jax.jit
-    def run(params, Y0, z0):
-        return _solver.solve_structured(fn, Y0, z0, params, **_solver_kwargs(model))
+    def run(params, Y0, z0, dt0):
+        return _solver.solve_structured(fn, Y0, z0, params, **{**kw, "ptc_dt0": dt0})
 
     @jax.jit
     def guess(params):
@@ -57,22 +62,61 @@ def _compiled(model: CouetteModel):
     return fn, run, guess
 
 
+def _ok(sol) -> bool:
+    return bool(sol.result == _solver.RESULTS.successful)
+
+
 def solve_couette(model: CouetteModel, params: CouetteParams, Y0=None, z0=None):
-    """Damped Newton from the shear-state guess (or ``Y0, z0``); returns the solver record."""
+    """Damped Newton (pseudo-transient continuation) from the shear-state guess, or from a
+    converged neighbour ``Y0, z0`` (warm start); returns the solver record."""
     fn, run, guess = _compiled(model)
     if Y0 is None:
         Y0, z0 = guess(params)
-    return run(params, Y0, z0)
+        return run(params, Y0, z0, jnp.asarray(PTC_DT0))
+    return run(params, Y0, z0, jnp.asarray(PTC_DT0_WARM))
+
+
+def solve_robust(model: CouetteModel, params: CouetteParams, Y0=None, z0=None, n_steps=10):
+    """:func:`solve_couette`, and if that fails, continuation in the Stokes number from the
+    nearly dry cell (St = 1e4) down to the requested one, warm-starting each solve. Returns
+    ``(solution, path)`` where ``path`` lists the Stokes numbers used (empty if direct)."""
+    sol = solve_couette(model, params, Y0, z0)
+    if _ok(sol) or not (model.effects.gas_dissipation or model.effects.gas_momentum):
+        return sol, []
+    target = float(params.stokes)
+    if target >= 1e4:
+        return sol, []
+    path, Y, z, last = [], None, None, sol
+    for St in np.geomspace(1e4, target, n_steps):
+        p = eqx.tree_at(lambda q: q.stokes, params, jnp.asarray(St, params.stokes.dtype))
+        last = solve_couette(model, p, Y, z)
+        path.append(float(St))
+        if not _ok(last):
+            return last, path
+        Y, z = last.Y, last.z
+    return last, path
 
 
 def steady_state(model: CouetteModel, params: CouetteParams, Y0=None, z0=None):
     """Converged ``(Y, z)`` as a differentiable function of ``params`` (implicit function
-    theorem on the same structured factorisation; the Newton loop is never unrolled)."""
+    theorem on the same structured factorisation; the Newton loop is never unrolled).
+
+    Forward (``jax.jvp``/``jacfwd``) and reverse (``jax.grad``) mode and ``jax.vmap`` all
+    work. Pass a converged neighbour as ``Y0, z0`` for hard cases (see :func:`solve_robust`);
+    check convergence with :func:`steady_state_with_info` where it matters.
+    """
+    return steady_state_with_info(model, params, Y0, z0)[0]
+
+
+def steady_state_with_info(model: CouetteModel, params: CouetteParams, Y0=None, z0=None):
+    """``((Y, z), info)``: :func:`steady_state` plus the (non-differentiable) solver record."""
     fn = make_residual(model)
+    kw = _solver_kwargs(model)
     if Y0 is None:
         Y0, z0 = initial_guess(model, jax.lax.stop_gradient(params))
-    (Y, z), _ = _solver.steady_state(fn, Y0, z0, params, **_solver_kwargs(model))
-    return Y, z
+    else:
+        kw["ptc_dt0"] = PTC_DT0_WARM
+    return _solver.steady_state(fn, Y0, z0, params, **kw)
 
 
 def observables(model: CouetteModel, params: CouetteParams, Y, z) -> dict:
@@ -172,13 +216,14 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
     fn, run, guess = _compiled(model)
     t0 = time.perf_counter()
     Y0, z0 = guess(params)
-    compiled = run.lower(params, Y0, z0).compile()
+    dt0 = jnp.asarray(PTC_DT0)
+    run.lower(params, Y0, z0, dt0).compile()  # the same executable serves the solve below
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sol = compiled(params, Y0, z0)
+    sol, path = solve_robust(model, params)
     jax.block_until_ready(sol.Y)
     solve_s = time.perf_counter() - t0
-    converged = bool(sol.result == _solver.RESULTS.successful)
+    converged = _ok(sol)
     St = float(scene.flow.stokes)
     summary = dict(
         scene=getattr(scene, "name", "scene"),
@@ -194,6 +239,7 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
         ),
         cells=model.grid.n,
         effects=dataclasses.asdict(model.effects),
+        stokes_continuation=path,
         timing=dict(compile_s=compile_s, solve_s=solve_s),
     )
     if not converged:
@@ -226,10 +272,11 @@ def continuation(scene, key: str, values, progress: bool = True):
     for v in progress_bar(list(values), desc=f"sweep {key}", disable=not progress):
         sc = apply_overrides(scene, [f"{key}={v!r}" if isinstance(v, str) else f"{key}={float(v)!r}"])
         model, params = model_from_scene(sc), params_from_scene(sc)
-        sol = solve_couette(model, params, Y, z) if Y is not None and Y.shape[1] == model.n_fields else solve_couette(model, params)
-        if not bool(sol.result == _solver.RESULTS.successful) and Y is not None:
-            sol = solve_couette(model, params)
-        ok = bool(sol.result == _solver.RESULTS.successful)
+        warm = Y is not None and Y.shape == (model.grid.n + 2, model.n_fields)
+        sol = solve_couette(model, params, Y, z) if warm else solve_couette(model, params)
+        if not _ok(sol):
+            sol, _ = solve_robust(model, params)
+        ok = _ok(sol)
         if ok:
             Y, z = sol.Y, sol.z
             prof = {k: np.asarray(v) for k, v in observables(model, params, sol.Y, sol.z).items()}

@@ -169,7 +169,8 @@ def bumpy_wall_ratios(
         constant are those of the frictional average at zero slip (forward-mode derivative).
     n_quad : int (static)
         Gauss–Legendre nodes in :math:`|\psi|` (on :math:`[0, \theta_b]`, both signs used).
-        Relative error of the frictionless part below 1e-12 for :math:`|\xi| \le 50` at 24.
+        Relative error of the frictionless ratios below 2e-10 for :math:`|\xi| \le 50` at 24
+        (4e-9 at 16, 2e-12 at 32; the integrand steepens near psi = 0 at large slip).
     n_r : int (static)
         Gauss–Legendre nodes in the tangential contact speed (friction only; see
         :func:`gasgrain.walls._collision.friction_terms`: relative error of the frictional terms
