@@ -54,7 +54,10 @@ def test_microgravity_cell_is_p1_fig2():
 
 
 def test_defaults_are_the_microgravity_cell():
+    # the built-in cell differs from the spec defaults (PHYSICS.md's) only in its g0
     ref = load_scene("microgravity-cell")
+    assert ref.material.g0 == "torquato" and Scene().material.g0 == "carnahan_starling"
+    ref = dataclasses.replace(ref, material=dataclasses.replace(ref.material, g0="carnahan_starling"))
     assert dataclasses.replace(Scene(), name=ref.name, description=ref.description) == ref
 
 
