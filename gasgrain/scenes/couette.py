@@ -195,6 +195,16 @@ def _failure_report(model, params, sol, fn) -> dict:
     ]
     if not model.effects.large_slip:
         suggestions.append("turn effects.large_slip on")
+    nu = np.asarray(residual_parts(Y, z[0], params, model)["state"].nu)
+    packing = float(model.kt.packing)
+    if np.nanmax(nu) > 0.99 * packing:
+        where = float(model.grid.centres[int(np.nanargmax(nu))])
+        suggestions.insert(
+            0,
+            f"the cell jams near r/d = {where:.2f} (nu -> {np.nanmax(nu):.3f}, packing {packing}):"
+            " kinetic theory has no steady collisional state there; raise flow.stokes, lower"
+            " flow.nu_mean or make the walls less dissipative",
+        )
     return dict(
         residual_history=hist,
         dominant_equation=model.equations[j],

@@ -36,7 +36,7 @@ CHEAP = ("flow.stokes=inf", "effects.bump_friction=false")
 
 def test_power_imbalance_shrinks_at_second_order():
     errs = []
-    ns = [16, 32, 64, 128]
+    ns = [12, 24, 48, 96]
     for n in ns:
         b = _solve("microgravity-cell", *CHEAP, cells=n).summary["balances"]
         errs.append(b["power_imbalance_rel"])
@@ -73,10 +73,12 @@ def test_gas_off_equals_large_stokes_limit():
         np.testing.assert_allclose(wet.profile[col], dry.profile[col], rtol=1e-6, atol=1e-9)
 
 
-def test_gas_lowers_temperature():
-    dry = _solve("microgravity-cell", "flow.stokes=inf").profile["sqrtT_over_dU"]
-    wet = _solve("microgravity-cell", "flow.stokes=20").profile["sqrtT_over_dU"]
-    assert np.all(wet < dry)
+def test_gas_lowers_temperature_in_the_dilute_cell():
+    # (in the dense cell the mean-nu constraint redistributes solids, so gas cools the dense
+    # outer layer but may warm the dilute inner one; the dilute cell is nearly homogeneous)
+    dry = _solve("microgravity-cell-dilute", "flow.stokes=inf").profile["sqrtT_over_dU"]
+    wet = _solve("microgravity-cell-dilute", "flow.stokes=50").profile["sqrtT_over_dU"]
+    assert np.all(wet < 0.97 * dry)
 
 
 def _jaxpr_text(*overrides):
@@ -84,13 +86,18 @@ def _jaxpr_text(*overrides):
     model, params = model_from_scene(scene), params_from_scene(scene)
     fn = make_residual(model)
     Y0, z0 = initial_guess(model, params)
-    return str(jax.make_jaxpr(fn)(Y0, z0, params))
+    # named scopes survive into the lowered module's debug locations
+    return jax.jit(fn).lower(Y0, z0, params).as_text(debug_info=True)
+
+
+GAS_SCOPES = ("gas_dissipation", "gas_drag", "gas_momentum", "gas_slip_production")
 
 
 def test_dry_scene_traces_no_gas_term():
-    assert "gas_" in _jaxpr_text("effects.gas_momentum=true", "effects.slip_production=true")
+    wet = _jaxpr_text("effects.gas_momentum=true", "effects.slip_production=true")
+    assert all(f'"{s}' in wet or f"/{s}" in wet for s in GAS_SCOPES)
     dry = _jaxpr_text("flow.stokes=inf")
-    assert "gas_" not in dry
+    assert not any(s in dry for s in GAS_SCOPES)
     assert "collisional_dissipation" in dry
 
 
