@@ -40,8 +40,9 @@ def add_parser(subparsers):
         description="Steady granular temperature of homogeneous simple shear in a viscous gas: "
         "production = collisional + viscous dissipation (PHYSICS.md 5.1). St = tau_s * "
         "gamma_dot with tau_s = rho_s d^2/(18 mu_g); 'inf' means dry.")
-    p.add_argument("--nu", type=parse_float, nargs="+", default=list(DEFAULT_NU), metavar="X",
-                   help="solid volume fraction(s), 0 < nu < packing (default: %(default)s)")
+    p.add_argument("--nu", type=parse_float, nargs="+", action="extend", default=None,
+                   metavar="X", help="solid volume fraction(s), 0 < nu < packing; repeat the "
+                   f"flag or list several values (default: {' '.join(map(str, DEFAULT_NU))})")
     p.add_argument("--e", type=parse_float, default=0.95, metavar="X",
                    help="normal restitution, 0 < e <= 1 (default: %(default)s)")
     p.add_argument("--friction", type=parse_float, default=0.0, metavar="X",
@@ -53,7 +54,8 @@ def add_parser(subparsers):
                    help="multiplier on Sangani's R_diss, > 0 (default: %(default)s)")
     p.add_argument("--eps-m", type=parse_float, default=0.01, metavar="X",
                    help="lubrication cut-off eps_m, 0 < eps_m < 1 (default: %(default)s)")
-    p.add_argument("--stokes", type=parse_float, nargs="+", default=None, metavar="X",
+    p.add_argument("--stokes", type=parse_float, nargs="+", action="extend", default=None,
+                   metavar="X",
                    help="Stokes number(s) St > 0, or inf for dry (default: 17 values "
                    "log-spaced over [1, 1e4] plus inf)")
     p.add_argument("--g0", choices=_RADIAL, default="carnahan_starling",
@@ -73,6 +75,8 @@ def add_parser(subparsers):
 def _validate(args, kt):
     """Every check before any computation; returns (nus, stokes, e_eff)."""
     packing = float(kt.packing)
+    if args.nu is None:
+        args.nu = list(DEFAULT_NU)
     for nu in args.nu:
         check_range("nu", nu, 0.0, packing, lo_open=True, hi_open=True)
     check_range("e", args.e, 0.0, 1.0, lo_open=True)
@@ -102,6 +106,16 @@ def _plot(path, nus, stokes, t, t_dry, st_star, t_star):
 
     fin = np.isfinite(stokes)
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    if not fin.any():  # dry only: the dry limit against nu
+        ax.plot(nus, t_dry, marker="o")
+        ax.set_yscale("log")
+        ax.set_xlabel("nu")
+        ax.set_ylabel("T / (d gamma_dot)^2 (dry)")
+        ax.set_title("Homogeneous simple shear, dry limit J/(15(1 - e_eff))", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        return
     for i, nu in enumerate(nus):
         (line,) = ax.plot(stokes[fin], t[i, fin], marker=".", label=f"nu = {nu:g}")
         if np.isfinite(t_dry[i]):

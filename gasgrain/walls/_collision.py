@@ -56,39 +56,19 @@ from __future__ import annotations
 
 import functools
 
+import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import erf, erfc
+from jax.custom_derivatives import SymbolicZero
+from jax.scipy.special import erf
+
+from ._bessel import rice_densities
 
 
 _INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
 # Normal speeds above W_CAP (in units of sqrt(T)) never matter for |xi| <= ~900.
 W_CAP = 1.0e3
 _RICE_HALF_WIDTH = 9.0
-# Modified Bessel functions I0, I1 without jax.scipy's i0e/i1e (kink at 0, large graphs):
-# power series in y = x^2/4 for |x| < _BESSEL_SWITCH (33 terms: relative error < 5e-15), and
-# the Hankel asymptotic series of exp(-|x|) I_nu(|x|) in 1/|x| beyond (21 terms: < 1e-15).
-# Coefficients are listed highest power first (Horner).
-_BESSEL_SWITCH = 20.0
-_N_SERIES, _N_ASYM = 33, 21
-
-
-def _fact(k):
-    return float(np.prod(np.arange(1, k + 1, dtype=float)))
-
-
-_I0_SERIES = tuple(1.0 / _fact(k) ** 2 for k in range(_N_SERIES))[::-1]
-_I1_SERIES = tuple(1.0 / (_fact(k) * _fact(k + 1)) for k in range(_N_SERIES))[::-1]
-
-
-def _hankel(order):
-    c = [1.0]
-    for k in range(1, _N_ASYM):
-        c.append(c[-1] * ((2 * k - 1) ** 2 - 4.0 * order * order) / (8.0 * k))
-    return tuple(c)[::-1]
-
-
-_I0_ASYM, _I1_ASYM = _hankel(0), _hankel(1)
 
 
 @functools.lru_cache(maxsize=None)
@@ -116,7 +96,10 @@ def e3_even(a):
 def upper_moments(h, a):
     r""":math:`U_k = \int_h^\infty w^k \varphi(w - a)\,dw` for k = 1, 2, 3 (unit variance)."""
     z = h - a
-    q0 = 0.5 * erfc(z / np.sqrt(2.0))  # = ndtr(-z), accurate in both tails
+    # = ndtr(-z). 1 - erf rather than erfc: XLA expands f64 erfc into ~180 ops (compile time),
+    # erf is one op; the absolute error (< 3e-16) is what matters, every U_k enters sums
+    # of O(1 + a^2) terms.
+    q0 = 0.5 - 0.5 * erf(z / np.sqrt(2.0))
     pz = phi(z)
     j2 = q0 + z * pz
     j3 = (z * z + 2.0) * pz
@@ -124,42 +107,6 @@ def upper_moments(h, a):
     u2 = a * a * q0 + 2.0 * a * pz + j2
     u3 = a * a * a * q0 + 3.0 * a * a * pz + 3.0 * a * j2 + j3
     return u1, u2, u3
-
-
-def _horner(coef, y):
-    """Polynomial with Python-float coefficients (highest power first), unrolled."""
-    out = jnp.full_like(y, coef[0])
-    for c in coef[1:]:
-        out = out * y + float(c)
-    return out
-
-
-def rice_densities(r, b):
-    r"""Rice density of :math:`r = |g|`, :math:`g \sim N((b, 0), I)`, and its first moment in angle.
-
-    Returns :math:`r e^{-(r^2+b^2)/2}(I_0(rb), I_1(rb))`, i.e. the density and the density times
-    :math:`\langle\cos\varphi\,|\,r\rangle` (``r > 0``, ``b`` of any sign). For
-    :math:`|rb| < 20` the Bessel functions are their power series in :math:`(rb)^2`: smooth
-    and even/odd in ``b``, so the derivative in ``b`` is exact at ``b = 0``
-    (``jax.scipy.special.i0e`` has a kink at 0 whose derivative convention there differs from
-    that of ``jnp.abs``). Beyond, :math:`e^{-(r-|b|)^2/2}` times the Hankel asymptotic series of
-    :math:`e^{-x}I_\nu(x)` (there ``b != 0``). Relative error below 5e-15 everywhere.
-    """
-    x = r * b
-    small = jnp.abs(x) < _BESSEL_SWITCH
-    xs = jnp.where(small, x, 0.0)
-    y = 0.25 * xs * xs
-    g_small = r * jnp.exp(-0.5 * (r * r + b * b))
-    d0_small = g_small * _horner(_I0_SERIES, y)
-    d1_small = g_small * 0.5 * xs * _horner(_I1_SERIES, y)
-    xl = jnp.where(small, _BESSEL_SWITCH, jnp.abs(x))
-    bl = jnp.where(small, 1.0, jnp.abs(b))
-    sgn = jnp.where(b < 0, -1.0, 1.0)
-    z = 1.0 / xl
-    g_large = r * jnp.exp(-0.5 * (r - bl) ** 2) / jnp.sqrt(2.0 * np.pi * xl)
-    d0 = jnp.where(small, d0_small, g_large * _horner(_I0_ASYM, z))
-    d1 = jnp.where(small, d1_small, sgn * g_large * _horner(_I1_ASYM, z))
-    return d0, d1
 
 
 def friction_terms(a, b, e, mu, beta0, n_r):
@@ -233,7 +180,55 @@ def wall_average(xi, theta_b, e, mu, beta0, *, friction, n_psi, n_r):
     :math:`\psi\in[-\theta_b, \theta_b]` uses ``n_psi`` Gauss–Legendre nodes in
     :math:`t = |\psi|/\theta_b \in [0, 1]`; ``theta_b = 0`` (flat wall) is exact with any
     ``n_psi`` (pass ``n_psi=1``). Returns ``(N, S, D)``, each ``(B,)``.
+
+    Differentiation: a ``jax.custom_jvp`` whose rule computes the elementwise partial
+    derivatives in all the inputs with a nonzero tangent in one vectorised forward pass
+    (``vmap`` of ``jvp`` over one-hot tangents; each output element depends only on the same
+    element of each input) and returns their contraction with the tangents. The tangent map
+    is then a few multiply-adds, so reverse mode transposes only those, and every outer
+    transformation (``jvp``, ``vjp``, ``linearize`` with many tangents) traces and compiles
+    the heavy graph once, as one forward-mode pass, instead of transforming it op by op.
+    The derivatives are those of the same quadrature (exact, not approximated).
     """
+    return _wall_average_cjvp(xi, theta_b, e, mu, beta0, friction, n_psi, n_r)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(5, 6, 7))
+def _wall_average_cjvp(xi, theta_b, e, mu, beta0, friction, n_psi, n_r):
+    return _wall_average(xi, theta_b, e, mu, beta0, friction, n_psi, n_r)
+
+
+def _wall_average_jvp(friction, n_psi, n_r, primals, tangents):
+    live = [k for k, t in enumerate(tangents) if not isinstance(t, SymbolicZero)]
+
+    def f(*p):
+        return _wall_average(*p, friction, n_psi, n_r)
+
+    if not live:
+        out = f(*primals)
+        return out, tuple(jnp.zeros_like(o) for o in out)
+
+    def along(onehot):
+        tan = [jnp.zeros_like(p) for p in primals]
+        for j, k in enumerate(live):
+            tan[k] = onehot[j] * jnp.ones_like(primals[k])
+        return jax.jvp(f, tuple(primals), tuple(tan))
+
+    eye = jnp.eye(len(live), dtype=primals[0].dtype)
+    out, jac = jax.vmap(along, out_axes=(None, 0))(eye)  # jac: 3 arrays (len(live), B)
+    tan_out = tuple(
+        functools.reduce(lambda acc, j: acc + g[j] * tangents[live[j]], range(1, len(live)),
+                         g[0] * tangents[live[0]])
+        for g in jac
+    )
+    return out, tan_out
+
+
+_wall_average_cjvp.defjvp(_wall_average_jvp, symbolic_zeros=True)
+
+
+def _wall_average(xi, theta_b, e, mu, beta0, friction, n_psi, n_r):
+    """The quadrature of :func:`wall_average` (plain JAX, differentiated by its rule)."""
     t, wt = legendre_unit(n_psi)
     t = jnp.asarray(t)[None, :]
     wt = jnp.asarray(wt)[None, :]

@@ -115,3 +115,23 @@ def test_choices_match_closure_catalogue():
 
     assert cli._RADIAL == kt.RADIALS and cli._TRANSPORT == kt.TRANSPORTS
     assert cli._DISSIPATION == tuple(kt.DISSIPATIONS) and cli._FRICTION == tuple(kt.FRICTIONS)
+
+
+def test_repeated_and_listed_flags_both_make_a_sweep(tmp_path):
+    from gasgrain.cli.main import main
+
+    out = tmp_path / "o"
+    rc = main(["shear", "--nu", "0.4", "--nu", "0.1", "--stokes", "1", "10",
+               "--stokes", "inf", "--out", str(out)])
+    assert rc == 0
+    rows = (out / "shear.csv").read_text().strip().splitlines()[1:]
+    assert len(rows) == 2 * 3
+    assert {r.split(",")[0] for r in rows} == {"0.4", "0.1"}
+
+
+def test_dry_only_sweep_still_plots(tmp_path):
+    from gasgrain.cli.main import main
+
+    out = tmp_path / "o"
+    assert main(["shear", "--stokes", "inf", "--out", str(out)]) == 0
+    assert (out / "shear.png").stat().st_size > 0

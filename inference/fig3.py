@@ -1,0 +1,106 @@
+r"""P1 Fig. 3: how much the temperature profile moves when :math:`R_{diss}` changes by ±20 %.
+
+P1 (Louge et al., microgravity Couette cell; Fig. 3) plots the relative variation of the
+depth-averaged profile :math:`y = \sqrt{T}/\Delta U` when Sangani's :math:`R_{diss}` (P1 Eqs.
+7–8, PHYSICS.md §4.1 [C2]) is multiplied by :math:`1 \pm \delta`, :math:`\delta = 0.2`, at the
+Fig. 2 conditions (PHYSICS.md §5.2) with :math:`\bar\nu` = 0.05 and 0.40, to ask whether
+measured profiles determine :math:`R_{diss}` at St ≈ 50. Here it is computed two ways:
+
+- **re-solved**: :math:`\Delta_\pm(r) = y(r; (1\pm\delta)R)/y(r; R) - 1` from two more steady
+  solves (``rdiss_scale`` = :math:`1 \pm \delta`);
+- **first order**: :math:`\Delta^{(1)}_\pm(r) = \pm\delta\, S(r)`,
+  :math:`S = \partial\ln y/\partial\ln R_{diss}` from implicit differentiation at the base
+  point (:mod:`inference.sensitivity`).
+
+Their difference is second order: with :math:`S_2 = \partial^2\ln y/\partial(\ln R)^2`,
+:math:`\Delta_\pm - \Delta^{(1)}_\pm = \tfrac12(S^2 + S_2 - S)\,\delta^2 + O(\delta^3)`
+(expand :math:`\exp[\ln y((1\pm\delta)R) - \ln y(R)]` in :math:`\ln(1\pm\delta)`), so it
+shrinks by about 4 when :math:`\delta` is halved; the tests check that order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import forward
+from .parameters import jacobian_columns, set_values, stack_params
+
+
+__all__ = ["Fig3Case", "fig3_cases"]
+
+
+@dataclasses.dataclass
+class Fig3Case:
+    """One mean solid fraction of Fig. 3 (numpy arrays over the interior cells)."""
+
+    nu_mean: float
+    delta: float
+    r_over_d: np.ndarray
+    y: np.ndarray  # base profile sqrt(T)/dU
+    resolved_plus: np.ndarray  # y((1+delta)R)/y(R) - 1
+    resolved_minus: np.ndarray
+    first_order_plus: np.ndarray  # +delta S
+    first_order_minus: np.ndarray
+    sensitivity: np.ndarray  # S = dln y / dln R_diss
+    converged: bool
+
+    @property
+    def max_abs_difference(self) -> float:
+        """max over r and both signs of |re-solved - first order| (absolute, in units of y)."""
+        return float(max(np.max(np.abs(self.resolved_plus - self.first_order_plus)),
+                         np.max(np.abs(self.resolved_minus - self.first_order_minus))))
+
+    @property
+    def max_abs_variation(self) -> float:
+        """max over r and both signs of |re-solved relative variation|."""
+        return float(max(np.max(np.abs(self.resolved_plus)),
+                         np.max(np.abs(self.resolved_minus))))
+
+    def summary(self) -> dict:
+        return dict(
+            nu_mean=self.nu_mean, delta=self.delta, converged=self.converged,
+            max_abs_relative_variation=self.max_abs_variation,
+            max_abs_difference_resolved_vs_first_order=self.max_abs_difference,
+            difference_over_variation=self.max_abs_difference / max(self.max_abs_variation,
+                                                                    1e-300),
+            sensitivity_range=[float(self.sensitivity.min()), float(self.sensitivity.max())],
+        )
+
+
+def fig3_cases(model, params, nu_values=(0.05, 0.40), delta: float = 0.2, *,
+               chunk: int = 8, progress: bool = False,
+               backend=forward.COUETTE_1D) -> list[Fig3Case]:
+    """Fig. 3 for each ``nu_values`` at the cell ``model, params`` (module docstring).
+
+    ``params.rdiss_scale`` is the base multiplier (1 = Sangani's value). All ``3 len(nu)``
+    solves run as one batch (cold, sharded, continuation repair).
+    """
+    if not 0.0 < delta < 1.0:
+        raise ValueError(f"delta={delta} must be in (0, 1)")
+    R0 = float(params.rdiss_scale)
+    members = []
+    for nu in nu_values:
+        p = set_values(params, ("nu_mean",), jnp.asarray([float(nu)]))
+        for f in (1.0, 1.0 + delta, 1.0 - delta):
+            members.append(set_values(p, ("rdiss_scale",), jnp.asarray([R0 * f])))
+    pb = stack_params(members)
+    ev = forward.evaluate_batch(model, pb, chunk=chunk, progress=progress, backend=backend)
+    S_all = np.asarray(jacobian_columns(ev.jac, ("rdiss_scale",)))[..., 0] * R0 / ev.y
+    cases = []
+    for k, nu in enumerate(nu_values):
+        i0, ip, im = 3 * k, 3 * k + 1, 3 * k + 2
+        p0 = jax.tree.map(lambda a: a[i0], pb)
+        r = np.asarray(backend.observables(model, p0, ev.Y[i0], ev.z[i0])["r_over_d"])
+        y0 = ev.y[i0]
+        S = S_all[i0]
+        cases.append(Fig3Case(
+            nu_mean=float(nu), delta=float(delta), r_over_d=r, y=y0,
+            resolved_plus=ev.y[ip] / y0 - 1.0, resolved_minus=ev.y[im] / y0 - 1.0,
+            first_order_plus=delta * S, first_order_minus=-delta * S, sensitivity=S,
+            converged=bool(ev.ok[i0] and ev.ok[ip] and ev.ok[im]),
+        ))
+    return cases

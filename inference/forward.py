@@ -1,0 +1,221 @@
+r"""The forward model of the inverse problems: steady profile and its parameter Jacobian.
+
+One evaluation solves the steady cell and returns the observed profile column (default
+:math:`\sqrt{T}/\Delta U`, the depth-averaged profile of P1 Fig. 2-3; in 1D the profile *is*
+the depth average) together with its Jacobian with respect to **every** field of
+:class:`~gasgrain.scenes.couette_model.CouetteParams`, by forward-mode implicit
+differentiation through :func:`gasgrain.scenes.couette.steady_state` (one factorisation of the
+converged Jacobian, 16 tangent solves; PHYSICS.md §4.1 lists the differentiable parameters).
+Computing all columns at once means one compiled program per model structure serves every
+choice of fitted or swept parameters, which matters because compiling dominates the run time.
+
+Two compiled programs per model (cached on ``CouetteModel.key``):
+
+- a *cold*, batched one: ``vmap`` over a chunk of ``chunk`` parameter sets, each solved from
+  the scene's initial guess; the chunk axis is sharded over ``jax.devices()``
+  (:mod:`inference.sharding`). A single cold solve runs a chunk of copies;
+- a *warm* one for a single parameter set started from a converged neighbour ``(Y0, z0)``:
+  the fits' iterations and the continuation that repairs batch members whose cold solve failed.
+
+The physics backend (steady solve with info, observables) is a :class:`Backend`, so a 2D cell
+(whose observables return the depth-averaged profile under the same column names) can be
+swapped in without touching the inverse-problem code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gasgrain import solver as _solver
+from gasgrain.progress import progress_bar
+from gasgrain.scenes import couette
+
+from . import sharding
+from .parameters import stack_params
+
+
+__all__ = ["Backend", "COUETTE_1D", "Evaluation", "evaluate", "evaluate_batch", "cold_chunk"]
+
+
+def _successful(info) -> jnp.ndarray:
+    return info.result == _solver.RESULTS.successful
+
+
+def _robust_1d(model, params):
+    sol, _ = couette.solve_robust(model, params)
+    return sol.Y, sol.z, bool(_successful(sol))
+
+
+@dataclasses.dataclass(frozen=True)
+class Backend:
+    """The physics the inverse problems call (hashable; functions of the 1D cell by default).
+
+    ``steady_with_info(model, params, Y0=None, z0=None) -> ((Y, z), info)``;
+    ``observables(model, params, Y, z) -> dict`` of profile columns (``r_over_d`` and the
+    observed column); ``successful(info) -> bool array``; ``robust(model, params) ->
+    (Y, z, ok)``, a slow but robust cold solve (e.g. Stokes continuation).
+    """
+
+    steady_with_info: Any = couette.steady_state_with_info
+    observables: Any = couette.observables
+    successful: Any = _successful
+    robust: Any = _robust_1d
+
+
+COUETTE_1D = Backend()
+
+
+class Evaluation(NamedTuple):
+    """Profile ``y`` (``batch + (n,)``), its pytree Jacobian ``jac`` (a ``CouetteParams``
+    whose leaves are ``batch + (n,) + leaf_shape``), the converged state ``Y, z``, ``ok``
+    (converged) and Newton ``steps``. Leaves are numpy arrays."""
+
+    y: np.ndarray
+    jac: Any
+    Y: np.ndarray
+    z: np.ndarray
+    ok: np.ndarray
+    steps: np.ndarray
+
+
+def _make_core(model, column, backend, warm):
+    def f(params, Y0, z0):
+        if warm:
+            (Y, z), info = backend.steady_with_info(model, params, Y0, z0)
+        else:
+            (Y, z), info = backend.steady_with_info(model, params)
+        y = backend.observables(model, params, Y, z)[column]
+        return y, (y, Y, z, backend.successful(info), info.steps)
+
+    def core(params, Y0, z0):
+        jac, (y, Y, z, ok, steps) = jax.jacfwd(f, has_aux=True)(params, Y0, z0)
+        ok = ok & jnp.all(jnp.isfinite(y))
+        return y, jac, Y, z, ok, steps
+
+    return core
+
+
+@functools.lru_cache(maxsize=16)
+def _warm_fn(model, column, backend):
+    return jax.jit(_make_core(model, column, backend, warm=True))
+
+
+@functools.lru_cache(maxsize=16)
+def _cold_fn(model, column, backend, chunk):
+    core = _make_core(model, column, backend, warm=False)
+    return jax.jit(jax.vmap(lambda p: core(p, None, None)))
+
+
+def cold_chunk(chunk: int = 8) -> int:
+    """The chunk size actually used: ``chunk`` rounded up to a multiple of the device count."""
+    nd = len(jax.devices())
+    return int(-(-max(int(chunk), 1) // nd) * nd)
+
+
+def _to_numpy(ev) -> Evaluation:
+    return Evaluation(*jax.tree.map(np.asarray, tuple(ev)))
+
+
+def _take(ev: Evaluation, i) -> Evaluation:
+    return Evaluation(*jax.tree.map(lambda a: a[i], tuple(ev)))
+
+
+def evaluate(model, params, Y0=None, z0=None, *, column: str = "sqrtT_over_dU",
+             backend: Backend = COUETTE_1D, chunk: int = 8) -> Evaluation:
+    """Profile and Jacobian at one parameter set (unbatched ``CouetteParams``).
+
+    Warm-started from ``(Y0, z0)`` when given; otherwise a cold solve (a chunk of copies of
+    the batched program, so no extra compilation), and if that fails the backend's robust
+    solve followed by a warm evaluation. Check ``ok`` in the result.
+    """
+    if Y0 is not None:
+        return _to_numpy(_warm_fn(model, column, backend)(params, jnp.asarray(Y0),
+                                                          jnp.asarray(z0)))
+    ev = evaluate_batch(model, stack_params([params]), column=column, backend=backend,
+                        chunk=chunk, progress=False, repair=False)
+    ev = _take(ev, 0)
+    if not bool(ev.ok):
+        Y, z, ok = backend.robust(model, params)
+        if ok:
+            return evaluate(model, params, Y, z, column=column, backend=backend)
+    return ev
+
+
+def _interp_params(a, b, t):
+    return jax.tree.map(lambda x, y: (1 - t) * jnp.asarray(x) + t * jnp.asarray(y), a, b)
+
+
+def _repair(model, params_batch, ev, column, backend, substeps=(0.5, 1.0), progress=False):
+    """Warm-started continuation for the members whose cold solve failed: each is solved from
+    the nearest converged member (by index), through intermediate parameter sets if needed."""
+    n = ev.ok.shape[0]
+    ok = ev.ok.copy()
+    out = [list(x) for x in zip(*[list(a) for a in (ev.y, ev.Y, ev.z, ev.ok, ev.steps)])]
+    jac_rows = {}
+    failed = [i for i in range(n) if not ok[i]]
+    for i in progress_bar(failed, desc="continuation", disable=not progress):
+        good = np.flatnonzero(ok)
+        if good.size == 0:
+            break
+        j = int(good[np.argmin(np.abs(good - i))])
+        start = jax.tree.map(lambda a: a[j], params_batch)
+        target = jax.tree.map(lambda a: a[i], params_batch)
+        Y, z = out[j][1], out[j][2]
+        res = None
+        for t in substeps:
+            res = evaluate(model, _interp_params(start, target, t), Y, z, column=column,
+                           backend=backend)
+            if not bool(res.ok):
+                break
+            Y, z = res.Y, res.z
+        if res is not None and bool(res.ok):
+            ok[i] = True
+            out[i] = [res.y, res.Y, res.z, True, res.steps]
+            jac_rows[i] = res.jac
+    if not jac_rows:
+        return ev
+    y, Y, z, okv, steps = (np.stack(c) for c in zip(*out))
+
+    def fix(leaf_batch, *rows):
+        leaf_batch = np.array(leaf_batch)
+        for k, r in zip(jac_rows, rows):
+            leaf_batch[k] = r
+        return leaf_batch
+
+    jac = jax.tree.map(fix, ev.jac, *jac_rows.values())
+    return Evaluation(y, jac, Y, z, okv.astype(bool), steps)
+
+
+def evaluate_batch(model, params_batch, *, column: str = "sqrtT_over_dU",
+                   backend: Backend = COUETTE_1D, chunk: int = 8, progress: bool = True,
+                   repair: bool = True, shard: bool = True) -> Evaluation:
+    """Profiles and Jacobians for a batch of parameter sets (leading axis of every leaf).
+
+    The batch is cut into chunks of :func:`cold_chunk` members (the last one padded by
+    repeating its final member), each solved cold by one ``vmap``-ed call with its chunk axis
+    sharded over the local devices (``shard=True``), with a progress bar over chunks. Members
+    that did not converge are then repaired by warm-started continuation (``repair=True``).
+    """
+    leaves = jax.tree.leaves(params_batch)
+    n = int(np.shape(leaves[0])[0])
+    c = cold_chunk(chunk)
+    fn = _cold_fn(model, column, backend, c)
+    pieces = []
+    starts = list(range(0, n, c))
+    for s in progress_bar(starts, desc="batched solves", disable=not progress):
+        idx = np.minimum(np.arange(s, s + c), n - 1)
+        part = jax.tree.map(lambda a: jnp.asarray(a)[idx], params_batch)
+        if shard:
+            part = sharding.shard_batch(part)
+        res = sharding.gather(fn(part))
+        pieces.append(jax.tree.map(lambda a: a[: min(c, n - s)], res))
+    ev = Evaluation(*jax.tree.map(lambda *xs: np.concatenate(xs), *[tuple(p) for p in pieces]))
+    if repair and not ev.ok.all() and ev.ok.any():
+        ev = _repair(model, params_batch, ev, column, backend, progress=progress)
+    return ev
