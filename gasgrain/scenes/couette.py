@@ -221,6 +221,11 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
     """Solve a 1D Couette scene; see :class:`CouetteResult` and the README for outputs."""
     if getattr(scene.geometry, "dimensions", 1) != 1:
         raise NotImplementedError("2D cells are not available yet: set geometry.dimensions = 1")
+    if scene.numerics.precision != "float64":
+        raise NotImplementedError(
+            "numerics.precision = float32 is available only in the benchmarks so far"
+            " (steady solves run in float64)"
+        )
     model = model_from_scene(scene)
     params = params_from_scene(scene)
     fn, run, guess = _compiled(model)

@@ -145,10 +145,9 @@ def friction_terms(a, b, e, mu, beta0, n_r):
     ``r``, where the frictional terms are themselves small); 1e-5 with ``n_r = 24``, below
     3e-9 with ``n_r = 48``.
     """
-    t, wt = legendre_unit(n_r)
+    t, w_r = legendre_unit(n_r)
     nd = jnp.ndim(a)
     t = jnp.asarray(t).reshape((1,) * nd + (-1,))
-    wt = jnp.asarray(wt).reshape((1,) * nd + (-1,))
     a_, b_ = a[..., None], b[..., None]
     e_, mu_, be_ = (jnp.asarray(p)[..., None] for p in (e, mu, beta0))
     # the Rice density peaks near r = |b|; centre the interval on the smooth sqrt(b^2 + 1)
@@ -167,10 +166,10 @@ def friction_terms(a, b, e, mu, beta0, n_r):
     u1, u2, u3 = upper_moments(w_star, a_)  # sticking part, w > w*
     l2, l3 = e2 - u2, e3 - u3  # sliding part, w in [0, w*]
     mt = c1 * l2 + alpha * r * u1  # <w H m_t>_w
-    ft = jnp.sum(span * wt * rice1 * mt, axis=-1)
     diss = c1 * r * l2 - 1.75 * c1 * c1 * l3 + (alpha - 1.75 * alpha * alpha) * r * r * u1
-    dt = jnp.sum(span * wt * rice0 * diss, axis=-1)
-    return ft, dt
+    integrand = jnp.stack([rice1 * mt, rice0 * diss], axis=0)
+    out = span[..., 0] * jnp.einsum("k...r,r->k...", integrand, jnp.asarray(w_r))
+    return out[0], out[1]
 
 
 def wall_average(xi, theta_b, e, mu, beta0, *, friction, n_psi, n_r):

@@ -1,0 +1,156 @@
+r"""Measured temperature profiles: the CSV format, synthetic data, interpolation onto the grid.
+
+Format (read by ``gasgrain fit``, written by ``gasgrain synth``): a text file with optional
+comment lines starting with ``#`` (anywhere), then one header row naming at least the columns
+
+=================  =======================================================================
+``r_over_d``       radial position r/d, in the coordinate of the scene's profile (the radius
+                   for the annulus, 0 ... gap for the planar cell)
+``sqrtT_over_dU``  measured :math:`\sqrt{T}/\Delta U` (depth-averaged; P1 plots this)
+``sigma``          its standard uncertainty (1σ, same units, > 0)
+=================  =======================================================================
+
+in any order (other columns are ignored), comma-separated, one row per measurement point.
+A depth-averaged profile from a 2D measurement or simulation is given in the same form.
+Synthetic files carry a ``# SIMULATED DATA`` comment block with the generating scene, the
+true parameter values, the noise model and the seed.
+
+The model profile lives at the cell centres; :func:`interpolation_matrix` maps it linearly to
+the measured positions (held constant beyond the first and last centres, i.e. within half a
+cell of the bump planes), so the fit's Jacobian is ``W @ J``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from . import forward
+
+
+__all__ = ["COLUMNS", "MeasuredProfile", "read_profile_csv", "write_profile_csv", "synthesize",
+           "interpolation_matrix"]
+
+COLUMNS = ("r_over_d", "sqrtT_over_dU", "sigma")
+
+
+@dataclasses.dataclass
+class MeasuredProfile:
+    """A measured (or simulated) profile; arrays of equal length ``m``."""
+
+    r_over_d: np.ndarray
+    sqrtT_over_dU: np.ndarray
+    sigma: np.ndarray
+    comments: list = dataclasses.field(default_factory=list)
+
+    @property
+    def simulated(self) -> bool:
+        return any("SIMULATED" in c for c in self.comments)
+
+    def __len__(self) -> int:
+        return int(self.r_over_d.shape[0])
+
+
+def read_profile_csv(path) -> MeasuredProfile:
+    """Read the measured-profile CSV (module docstring).
+
+    Raises ``ValueError`` with one line naming the file, and the row or column at fault.
+    """
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read the file ({exc.__class__.__name__})") from None
+    comments, rows, header = [], [], None
+    for k, line in enumerate(lines, start=1):
+        text = line.strip()
+        if not text:
+            continue
+        if text.startswith("#"):
+            comments.append(text.lstrip("#").strip())
+            continue
+        cells = [c.strip() for c in text.split(",")]
+        if header is None:
+            header = cells
+            missing = [c for c in COLUMNS if c not in header]
+            if missing:
+                raise ValueError(f"{path}: header lacks the column(s) {', '.join(missing)} "
+                                 f"(needs {', '.join(COLUMNS)})")
+            continue
+        if len(cells) != len(header):
+            raise ValueError(f"{path}: line {k} has {len(cells)} fields, the header "
+                             f"{len(header)}")
+        try:
+            rows.append([float(cells[header.index(c)]) for c in COLUMNS])
+        except ValueError:
+            raise ValueError(f"{path}: line {k}: not a number in {text!r}") from None
+    if header is None or not rows:
+        raise ValueError(f"{path}: no data rows (needs a header {','.join(COLUMNS)} and "
+                         f"at least one row)")
+    a = np.asarray(rows, dtype=float)
+    for j, c in enumerate(COLUMNS):
+        bad = ~np.isfinite(a[:, j])
+        if bad.any():
+            raise ValueError(f"{path}: column {c} has a non-finite value (row "
+                             f"{int(np.argmax(bad)) + 1})")
+    if np.any(a[:, 2] <= 0):
+        raise ValueError(f"{path}: column sigma must be > 0 (row "
+                         f"{int(np.argmax(a[:, 2] <= 0)) + 1})")
+    return MeasuredProfile(a[:, 0], a[:, 1], a[:, 2], comments)
+
+
+def write_profile_csv(path, data: MeasuredProfile) -> None:
+    """Write ``data`` in the measured-profile format (its comments first, ``%.10g``)."""
+    head = "".join(f"# {c}\n" for c in data.comments)
+    body = np.column_stack([data.r_over_d, data.sqrtT_over_dU, data.sigma])
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(head + ",".join(COLUMNS) + "\n")
+        np.savetxt(fh, body, fmt="%.10g", delimiter=",")
+
+
+def interpolation_matrix(r_model, r_data) -> np.ndarray:
+    """``W`` (m, n) with ``W @ y_model`` the piecewise-linear interpolant at ``r_data``
+    (constant beyond the end points, like ``np.interp``)."""
+    r_model = np.asarray(r_model, dtype=float)
+    r_data = np.asarray(r_data, dtype=float)
+    n = r_model.size
+    W = np.zeros((r_data.size, n))
+    x = np.clip(r_data, r_model[0], r_model[-1])
+    j = np.clip(np.searchsorted(r_model, x, side="right") - 1, 0, n - 2)
+    t = (x - r_model[j]) / (r_model[j + 1] - r_model[j])
+    W[np.arange(x.size), j] = 1.0 - t
+    W[np.arange(x.size), j + 1] = t
+    return W
+
+
+def synthesize(model, params, noise_rel: float, seed: int, *, noise_abs: float = 0.0,
+               label: str = "", truth: dict | None = None,
+               backend=forward.COUETTE_1D) -> MeasuredProfile:
+    r"""Simulated measurement of the profile at the cell centres.
+
+    :math:`\sigma_i = \mathrm{noise\_rel}\,y_i + \mathrm{noise\_abs}` and
+    :math:`\tilde y_i = y_i + \sigma_i\,\xi_i`, :math:`\xi_i \sim N(0, 1)` independent
+    (``numpy.random.default_rng(seed)``), with :math:`y` the converged model profile.
+    ``label`` and ``truth`` go into the ``# SIMULATED DATA`` comment block.
+    """
+    if not (noise_rel >= 0 and noise_abs >= 0 and noise_rel + noise_abs > 0):
+        raise ValueError("noise: noise_rel and noise_abs must be >= 0, not both 0")
+    ev = forward.evaluate(model, params, backend=backend)
+    if not bool(ev.ok):
+        raise RuntimeError("synthesize: the steady solve did not converge")
+    r = np.asarray(backend.observables(model, params, ev.Y, ev.z)["r_over_d"])
+    y = ev.y
+    sigma = noise_rel * y + noise_abs
+    rng = np.random.default_rng(int(seed))
+    noisy = y + sigma * rng.standard_normal(y.shape)
+    comments = [
+        "SIMULATED DATA - not a measurement: generated by gasgrain synth",
+        f"scene: {label}" if label else "scene: (python)",
+        f"noise model: sigma = {noise_rel:g} * sqrtT_true + {noise_abs:g}; seed {int(seed)}",
+    ]
+    if truth:
+        comments.append("true parameters: " + ", ".join(f"{k}={v:.10g}"
+                                                      for k, v in truth.items()))
+    return MeasuredProfile(r, noisy, sigma, comments)
