@@ -124,6 +124,23 @@ def best_of(fn: Callable[[], Any], k: int = 5, budget_s: float = 10.0) -> Timing
     return Timing(best=min(times), median=statistics.median(times), reps=len(times), out=out)
 
 
+def best_of_interleaved(fns: dict[str, Callable[[], Any]], k: int = 5,
+                        budget_s: float = 10.0) -> dict[str, Timing]:
+    """:func:`best_of` for several functions called in turn (``a, b, a, b, ...``), so that a
+    ratio between them is not biased by a change of machine load between two blocks."""
+    times = {name: [] for name in fns}
+    outs = {}
+    for _ in range(max(1, int(k))):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            outs[name] = jax.block_until_ready(fn())
+            times[name].append(time.perf_counter() - t0)
+        if sum(map(sum, times.values())) > budget_s:
+            break
+    return {name: Timing(best=min(t), median=statistics.median(t), reps=len(t), out=outs[name])
+            for name, t in times.items()}
+
+
 def progress(msg: str) -> None:
     """One progress line, prefixed by the seconds since this module was imported."""
     print(f"[{time.perf_counter() - _T_START:7.1f} s] {msg}", flush=True)

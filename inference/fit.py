@@ -179,9 +179,10 @@ def _optax(prob, theta, ev_state, max_iter, tol, method, learning_rate):
         return theta, ev, 0, False, "the forward solve failed at the initial guess"
     opt = optax.scale_by_lbfgs() if method == "lbfgs" else optax.adam(learning_rate)
     state = opt.init(jnp.asarray(theta))
+    update = jax.jit(opt.update)  # one small compilation instead of many eager dispatches
     converged, msg, it = False, "maximum number of iterations reached", 0
     for it in range(1, max_iter + 1):
-        upd, state = opt.update(jnp.asarray(g), state, jnp.asarray(theta))
+        upd, state = update(jnp.asarray(g), state, jnp.asarray(theta))
         upd = np.asarray(upd)
         if method == "lbfgs":
             d, t = -upd, 1.0
@@ -262,7 +263,7 @@ def fit_profile(model, params, data: MeasuredProfile, names, *, init=None, metho
     names = expand_names(names)
     if method not in METHODS:
         raise ValueError(f"method={method!r} must be one of {', '.join(METHODS)}")
-    v0 = np.asarray(get_values(params, names), dtype=float)
+    v0 = np.array(get_values(params, names), dtype=float)
     for k, n in enumerate(names):
         if init and n in init:
             v0[k] = float(init[n])
@@ -293,6 +294,7 @@ def fit_profile(model, params, data: MeasuredProfile, names, *, init=None, metho
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
     corr = np.where(np.isfinite(corr), corr, 0.0)
+    corr[np.diag_indices_from(corr)] = np.where(se > 0, 1.0, 0.0)
     return FitResult(
         names=names, values=values, stderr=se, covariance=cov, correlation=corr, chi2=chi2,
         dof=dof, iterations=int(it), converged=bool(conv and ev.ok),

@@ -151,9 +151,10 @@ def _interp_params(a, b, t):
     return jax.tree.map(lambda x, y: (1 - t) * jnp.asarray(x) + t * jnp.asarray(y), a, b)
 
 
-def _repair(model, params_batch, ev, column, backend, substeps=(0.5, 1.0), progress=False):
+def _repair(model, params_batch, ev, column, backend, min_step=1.0 / 16, progress=False):
     """Warm-started continuation for the members whose cold solve failed: each is solved from
-    the nearest converged member (by index), through intermediate parameter sets if needed."""
+    the nearest converged member (by index), along the straight line between the two
+    parameter sets, with the step halved after a failed solve (down to ``min_step``)."""
     n = ev.ok.shape[0]
     ok = ev.ok.copy()
     out = [list(x) for x in zip(*[list(a) for a in (ev.y, ev.Y, ev.z, ev.ok, ev.steps)])]
@@ -167,14 +168,16 @@ def _repair(model, params_batch, ev, column, backend, substeps=(0.5, 1.0), progr
         start = jax.tree.map(lambda a: a[j], params_batch)
         target = jax.tree.map(lambda a: a[i], params_batch)
         Y, z = out[j][1], out[j][2]
-        res = None
-        for t in substeps:
-            res = evaluate(model, _interp_params(start, target, t), Y, z, column=column,
-                           backend=backend)
-            if not bool(res.ok):
-                break
-            Y, z = res.Y, res.z
-        if res is not None and bool(res.ok):
+        t, dt, res = 0.0, 1.0, None
+        while t < 1.0 and dt >= min_step:
+            tn = min(1.0, t + dt)
+            trial = evaluate(model, _interp_params(start, target, tn), Y, z, column=column,
+                             backend=backend)
+            if bool(trial.ok):
+                t, Y, z, res = tn, trial.Y, trial.z, trial
+            else:
+                dt *= 0.5
+        if t >= 1.0 and res is not None:
             ok[i] = True
             out[i] = [res.y, res.Y, res.z, True, res.steps]
             jac_rows[i] = res.jac

@@ -133,7 +133,7 @@ def sensitivity_map(model, params, names, sweep_key: str | None = None, sweep_va
     if not check_fd:
         return out
     b, p = S.shape[0], len(names)
-    base = np.asarray(get_values(pb, names))
+    base = np.array(get_values(pb, names))
     members = []
     for j in range(b):
         pj = jax.tree.map(lambda a, j=j: a[j], pb)

@@ -95,11 +95,25 @@ _H0 = _monomial(_h(0), _DEG_LARGE)
 _H1 = _monomial(_h(1), _DEG_LARGE)
 
 
-def _horner(coef, y):
-    out = coef[0] * y + coef[1]
-    for c in coef[2:]:
-        out = out * y + c
-    return out
+# The four fits as one coefficient table, highest power first, the degree-12 ones padded with
+# leading zeros: rows P0, P1, H0, H1 (columns of _COEF), evaluated in one Horner loop.
+_N_COEF = _DEG_SMALL + 1
+_COEF = np.zeros((_N_COEF, 4))
+for _j, _c in enumerate((_P0, _P1, _H0, _H1)):
+    _COEF[_N_COEF - len(_c):, _j] = _c
+
+
+def _polys(s, u):
+    """(P0(s), P1(s), H0(u), H1(u)) by one ``fori_loop`` Horner recursion (compact graph)."""
+    y = jnp.stack([s, s, u, u])
+    shape = (4,) + (1,) * jnp.ndim(s)
+    coef = jnp.asarray(_COEF, dtype=y.dtype)
+
+    def step(k, acc):
+        return acc * y + coef[k].reshape(shape)
+
+    out = jax.lax.fori_loop(1, _N_COEF, step, jnp.broadcast_to(coef[0].reshape(shape), y.shape))
+    return out[0], out[1], out[2], out[3]
 
 
 def scaled_bessel(x):
@@ -107,14 +121,11 @@ def scaled_bessel(x):
     x = jnp.asarray(x, float)
     small = x < X_SWITCH
     xs = jnp.where(small, x, 0.0)
-    s = (xs / X_SWITCH) ** 2
-    ex = jnp.exp(-xs)
     xl = jnp.where(small, X_SWITCH, x)
-    u = X_SWITCH / xl
+    p0, p1, h0, h1 = _polys((xs / X_SWITCH) ** 2, X_SWITCH / xl)
+    ex = jnp.exp(-xs)
     rs = 1.0 / jnp.sqrt(xl)
-    i0 = jnp.where(small, ex * _horner(_P0, s), rs * _horner(_H0, u))
-    i1 = jnp.where(small, ex * 0.5 * xs * _horner(_P1, s), rs * _horner(_H1, u))
-    return i0, i1
+    return jnp.where(small, ex * p0, rs * h0), jnp.where(small, ex * 0.5 * xs * p1, rs * h1)
 
 
 def _rice_all(r, b):
@@ -123,15 +134,13 @@ def _rice_all(r, b):
     ax = jnp.abs(x)
     small = ax < X_SWITCH
     xs = jnp.where(small, x, 0.0)
-    s = (xs / X_SWITCH) ** 2
-    g_small = r * jnp.exp(-0.5 * (r * r + b * b))
-    p1 = _horner(_P1, s)
     xl = jnp.where(small, X_SWITCH, ax)
     bl = jnp.where(small, 1.0, b)
-    u = X_SWITCH / xl
+    p0, p1, h0, h1 = _polys((xs / X_SWITCH) ** 2, X_SWITCH / xl)
+    g_small = r * jnp.exp(-0.5 * (r * r + b * b))
     g_large = r * jnp.exp(-0.5 * (r - jnp.abs(bl)) ** 2) / jnp.sqrt(xl)
-    d1_large = jnp.sign(bl) * g_large * _horner(_H1, u)
-    d0 = jnp.where(small, g_small * _horner(_P0, s), g_large * _horner(_H0, u))
+    d1_large = jnp.sign(bl) * g_large * h1
+    d0 = jnp.where(small, g_small * p0, g_large * h0)
     d1 = jnp.where(small, g_small * 0.5 * xs * p1, d1_large)
     q = jnp.where(small, g_small * 0.5 * r * p1, d1_large / bl)
     return d0, d1, q

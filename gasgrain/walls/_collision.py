@@ -62,7 +62,7 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 from jax.scipy.special import erf
 
-from ._bessel import rice_densities
+from ._bessel import _rice_all
 
 
 _INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
@@ -94,7 +94,11 @@ def e3_even(a):
 
 
 def upper_moments(h, a):
-    r""":math:`U_k = \int_h^\infty w^k \varphi(w - a)\,dw` for k = 1, 2, 3 (unit variance)."""
+    r""":math:`U_k = \int_h^\infty w^k \varphi(w - a)\,dw` for k = 0..3 (unit variance).
+
+    Returns ``(U0, U1, U2, U3, phi(h - a))``. Derivative used by :func:`friction_terms`:
+    :math:`\partial_a U_k = k U_{k-1} + h^k\varphi(h - a)` (shift ``w = a + z``).
+    """
     z = h - a
     # = ndtr(-z). 1 - erf rather than erfc: XLA expands f64 erfc into ~180 ops (compile time),
     # erf is one op; the absolute error (< 3e-16) is what matters, every U_k enters sums
@@ -106,7 +110,7 @@ def upper_moments(h, a):
     u1 = a * q0 + pz
     u2 = a * a * q0 + 2.0 * a * pz + j2
     u3 = a * a * a * q0 + 3.0 * a * a * pz + 3.0 * a * j2 + j3
-    return u1, u2, u3
+    return q0, u1, u2, u3, pz
 
 
 def friction_terms(a, b, e, mu, beta0, n_r):
@@ -132,8 +136,7 @@ def friction_terms(a, b, e, mu, beta0, n_r):
     In polar coordinates :math:`(r, \varphi)` of :math:`g_t = (g_1, g_2)` the angle is
     integrated in closed form: the density of :math:`r` is Rice,
     :math:`r e^{-(r^2+b^2)/2} I_0(rb)`, and :math:`\langle\cos\varphi\,|\,r\rangle = I_1/I_0`
-    (:func:`rice_densities`: power series at small :math:`rb`, Hankel's asymptotic series
-    beyond, finite for any :math:`rb`). The
+    (:mod:`gasgrain.walls._bessel`). The
     normal speed is integrated in closed form as well (moments of the truncated Gaussian on
     :math:`[0, w^*]` = sliding and :math:`[w^*, \infty)` = sticking,
     :math:`w^* = \alpha r/(\mu(1+e))`). What is left, a smooth (analytic) function of ``r``,
@@ -144,32 +147,138 @@ def friction_terms(a, b, e, mu, beta0, n_r):
     about 2e-9 for ``mu >= 0.05`` and 1.5e-6 at ``mu = 0.02`` (the switch then sits at small
     ``r``, where the frictional terms are themselves small); 1e-5 with ``n_r = 24``, below
     3e-9 with ``n_r = 48``.
+
+    Derivatives (``jax.custom_jvp``, exact for this quadrature): with
+    :math:`c_1 = \mu(1+e)`, the integrands :math:`m_t` and the loss are continuous at the
+    switch, so their derivatives in :math:`w^*` vanish there
+    (:math:`\partial_{w^*} m_t = \varphi^* w^*(c_1 w^* - \alpha r) = 0`, likewise the loss)
+    and the partials are taken at fixed :math:`w^*`, from
+    :math:`\partial_a U_k = k U_{k-1} + w^{*k}\varphi(w^* - a)`,
+    :math:`\partial_a E_k = k E_{k-1}`, the Bessel identities of the Rice densities and the
+    node motion :math:`r = r_{lo}(b) + \mathrm{span}(b)\,t`. All the node sums are one stacked
+    reduction; the JVP graph is a few dozen ops instead of the transformed integrand.
     """
+    c1 = mu * (1.0 + e)  # Coulomb impulse per unit normal speed
+    alpha = (2.0 / 7.0) * (1.0 + beta0)
+    a, b, c1, alpha = jnp.broadcast_arrays(a, b, c1, alpha)
+    return _friction_core(a, b, c1, alpha, n_r)
+
+
+def _friction_sums(a, b, c1, alpha, n_r, tangents=None):
+    """Node sums of :func:`friction_terms`: ``(ft, dt)``; with the tangents of
+    ``(a, b, c1, alpha)`` also ``(t_ft, t_dt)``, contracted at the nodes before the sums."""
     t, w_r = legendre_unit(n_r)
-    nd = jnp.ndim(a)
-    t = jnp.asarray(t).reshape((1,) * nd + (-1,))
-    a_, b_ = a[..., None], b[..., None]
-    e_, mu_, be_ = (jnp.asarray(p)[..., None] for p in (e, mu, beta0))
+    t = jnp.asarray(t).reshape((1,) * jnp.ndim(a) + (-1,))
+    a, b, c1, al = a[..., None], b[..., None], c1[..., None], alpha[..., None]
     # the Rice density peaks near r = |b|; centre the interval on the smooth sqrt(b^2 + 1)
-    centre = jnp.sqrt(b_ * b_ + 1.0)
-    lo = jnp.maximum(centre - _RICE_HALF_WIDTH - 1.0, 0.0)
+    centre = jnp.sqrt(b * b + 1.0)
+    cut = centre - _RICE_HALF_WIDTH - 1.0 > 0.0
+    lo = jnp.where(cut, centre - _RICE_HALF_WIDTH - 1.0, 0.0)
     span = centre + _RICE_HALF_WIDTH - lo
     r = lo + span * t  # > 0 at every Gauss node
-    rice0, rice1 = rice_densities(r, b_)
+    d0, d1, q = _rice_all(r, b)
 
-    alpha = (2.0 / 7.0) * (1.0 + be_)
-    c1 = mu_ * (1.0 + e_)  # Coulomb impulse per unit normal speed
-    num = alpha * r
+    num = al * r
     inside = num < W_CAP * c1  # False where mu = 0: everything slides with zero impulse
     w_star = jnp.where(inside, num / jnp.where(inside, c1, 1.0), W_CAP)
-    _, e2, e3 = upper_moments(jnp.zeros_like(a_), a_)  # half-line moments E_k(a)
-    u1, u2, u3 = upper_moments(w_star, a_)  # sticking part, w > w*
+    _, e1, e2, e3, _ = upper_moments(jnp.zeros_like(a), a)  # half-line moments E_k(a)
+    u0, u1, u2, u3, ps = upper_moments(w_star, a)  # sticking part, w > w*
     l2, l3 = e2 - u2, e3 - u3  # sliding part, w in [0, w*]
-    mt = c1 * l2 + alpha * r * u1  # <w H m_t>_w
-    diss = c1 * r * l2 - 1.75 * c1 * c1 * l3 + (alpha - 1.75 * alpha * alpha) * r * r * u1
-    integrand = jnp.stack([rice1 * mt, rice0 * diss], axis=0)
-    out = span[..., 0] * jnp.einsum("k...r,r->k...", integrand, jnp.asarray(w_r))
-    return out[0], out[1]
+    k_d = al - 1.75 * al * al
+    mt = c1 * l2 + al * r * u1  # <w H m_t>_w
+    diss = c1 * r * l2 - 1.75 * c1 * c1 * l3 + k_d * r * r * u1
+    rows = [d1 * mt, d0 * diss]
+    if tangents is not None:  # partials at fixed w* (see friction_terms)
+        ta, tb, tc, tal = (x[..., None] for x in tangents)
+        l2_a = 2.0 * (e1 - u1) - w_star * w_star * ps
+        l3_a = 3.0 * l2 - w_star * w_star * w_star * ps
+        u1_a = u0 + w_star * ps
+        # Rice densities: I0' = I1, I1' = I0 - I1/x (q = d1/b), and the node motion r_b
+        cb = b / centre
+        lo_b = jnp.where(cut, cb, 0.0)
+        span_b = cb - lo_b
+        tr = (lo_b + span_b * t) * tb  # tangent of the node positions
+        t_d0 = (r * d1 - b * d0) * tb + (d0 / r - r * d0 + b * d1) * tr
+        t_d1 = (r * d0 - b * d1 - q) * tb + (b * d0 - r * d1) * tr
+        t_l2 = l2_a * ta
+        t_ru1 = u1_a * r * ta + u1 * tr  # tangent of r u1
+        t_mt = c1 * t_l2 + l2 * tc + al * t_ru1 + r * u1 * tal
+        t_diss = (
+            (c1 * r) * t_l2 + (r * tc + c1 * tr) * l2
+            - 1.75 * c1 * c1 * l3_a * ta - 3.5 * c1 * l3 * tc
+            + k_d * r * t_ru1 + (k_d * tr + (1.0 - 3.5 * al) * r * tal) * r * u1
+        )
+        # one stack, one reduction for the values and the tangents: every node-level
+        # intermediate then has a single consumer and XLA emits one kernel for all the rows
+        # (under an outer vmap over tangents the values are batched too; compile time)
+        rows = jnp.broadcast_arrays(*rows, t_d1 * mt + d1 * t_mt, t_d0 * diss + d0 * t_diss)
+    sums = jnp.einsum("k...r,r->k...", jnp.stack(rows), jnp.asarray(w_r))
+    out = span[None, ..., 0] * sums
+    if tangents is None:
+        return out[0], out[1]
+    t_out = out[2:] + (span_b * tb)[None, ..., 0] * sums[:2]
+    return (out[0], out[1]), (t_out[0], t_out[1])
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
+def _friction_core(a, b, c1, alpha, n_r):
+    return _friction_sums(a, b, c1, alpha, n_r)
+
+
+@_friction_core.defjvp
+def _friction_core_jvp(n_r, primals, tangents):
+    return _friction_sums(*primals, n_r, tangents=tangents)
+
+
+def elementwise_jvp(fn):
+    r"""``jax.custom_jvp`` for ``fn(*xs) -> tuple`` of arrays, elementwise in 1-D inputs.
+
+    Each output element must depend only on the same element of each input (true of the wall
+    averages: one slip and parameter set per element). The rule computes the partial
+    derivatives in all the inputs with a nonzero tangent in one vectorised forward pass
+    (``vmap`` of ``jvp`` over one-hot tangents) and returns their contraction with the
+    tangents. The tangent map is then a few multiply-adds, so reverse mode transposes only
+    those, and every outer transformation (``jvp``, ``vjp``, ``linearize`` with many
+    tangents) traces and compiles the heavy graph once, as one forward-mode pass, instead of
+    transforming it op by op (compile time). The derivatives are those of ``fn`` itself.
+    """
+    wrapped = jax.custom_jvp(fn)
+
+    def rule(primals, tangents):
+        live = [k for k, t in enumerate(tangents) if not isinstance(t, SymbolicZero)]
+        if not live:
+            out = fn(*primals)
+            return out, tuple(jnp.zeros_like(o) for o in out)
+
+        def along(onehot, *p):
+            tan = [jnp.zeros_like(x) for x in p]
+            for j, k in enumerate(live):
+                tan[k] = onehot[j] * jnp.ones_like(p[k])
+            return jax.jvp(fn, p, tuple(tan))
+
+        n = len(live)
+        eye = jnp.eye(n, dtype=primals[0].dtype)
+        # the values are batched with the tangents (computed n times): primal and tangent
+        # ops then share shapes and XLA fuses them into the same kernels (compile time)
+        reps = [jnp.broadcast_to(x, (n,) + x.shape) for x in primals]
+        out, jac = jax.vmap(along)(eye, *reps)  # each jac: (n, B); values repeated
+        tan_t = jnp.stack([tangents[k] for k in live])
+        return tuple(o[0] for o in out), tuple(jnp.sum(g * tan_t, axis=0) for g in jac)
+
+    wrapped.defjvp(rule, symbolic_zeros=True)
+    return wrapped
+
+
+def wall_ratios(xi, theta_b, e, mu, beta0, *, friction, n_psi, n_r):
+    r"""``(S/N, D/N)`` of :func:`wall_average`, differentiated by :func:`elementwise_jvp`."""
+
+    def ratios(*p):
+        big_n, big_s, big_d = wall_average(*p, friction=friction, n_psi=n_psi, n_r=n_r)
+        return big_s / big_n, big_d / big_n
+
+    if not friction:  # cheap already: plain JAX differentiation
+        return ratios(xi, theta_b, e, mu, beta0)
+    return elementwise_jvp(ratios)(xi, theta_b, e, mu, beta0)
 
 
 def wall_average(xi, theta_b, e, mu, beta0, *, friction, n_psi, n_r):
@@ -179,58 +288,9 @@ def wall_average(xi, theta_b, e, mu, beta0, *, friction, n_psi, n_r):
     :math:`\psi\in[-\theta_b, \theta_b]` uses ``n_psi`` Gauss–Legendre nodes in
     :math:`t = |\psi|/\theta_b \in [0, 1]`; ``theta_b = 0`` (flat wall) is exact with any
     ``n_psi`` (pass ``n_psi=1``). Returns ``(N, S, D)``, each ``(B,)``.
-
-    Differentiation: a ``jax.custom_jvp`` whose rule computes the elementwise partial
-    derivatives in all the inputs with a nonzero tangent in one vectorised forward pass
-    (``vmap`` of ``jvp`` over one-hot tangents; each output element depends only on the same
-    element of each input) and returns their contraction with the tangents. The tangent map
-    is then a few multiply-adds, so reverse mode transposes only those, and every outer
-    transformation (``jvp``, ``vjp``, ``linearize`` with many tangents) traces and compiles
-    the heavy graph once, as one forward-mode pass, instead of transforming it op by op.
-    The derivatives are those of the same quadrature (exact, not approximated).
     """
-    return _wall_average_cjvp(xi, theta_b, e, mu, beta0, friction, n_psi, n_r)
-
-
-@functools.partial(jax.custom_jvp, nondiff_argnums=(5, 6, 7))
-def _wall_average_cjvp(xi, theta_b, e, mu, beta0, friction, n_psi, n_r):
-    return _wall_average(xi, theta_b, e, mu, beta0, friction, n_psi, n_r)
-
-
-def _wall_average_jvp(friction, n_psi, n_r, primals, tangents):
-    live = [k for k, t in enumerate(tangents) if not isinstance(t, SymbolicZero)]
-
-    def f(*p):
-        return _wall_average(*p, friction, n_psi, n_r)
-
-    if not live:
-        out = f(*primals)
-        return out, tuple(jnp.zeros_like(o) for o in out)
-
-    def along(onehot):
-        tan = [jnp.zeros_like(p) for p in primals]
-        for j, k in enumerate(live):
-            tan[k] = onehot[j] * jnp.ones_like(primals[k])
-        return jax.jvp(f, tuple(primals), tuple(tan))
-
-    eye = jnp.eye(len(live), dtype=primals[0].dtype)
-    out, jac = jax.vmap(along, out_axes=(None, 0))(eye)  # jac: 3 arrays (len(live), B)
-    tan_out = tuple(
-        functools.reduce(lambda acc, j: acc + g[j] * tangents[live[j]], range(1, len(live)),
-                         g[0] * tangents[live[0]])
-        for g in jac
-    )
-    return out, tan_out
-
-
-_wall_average_cjvp.defjvp(_wall_average_jvp, symbolic_zeros=True)
-
-
-def _wall_average(xi, theta_b, e, mu, beta0, friction, n_psi, n_r):
-    """The quadrature of :func:`wall_average` (plain JAX, differentiated by its rule)."""
     t, wt = legendre_unit(n_psi)
     t = jnp.asarray(t)[None, :]
-    wt = jnp.asarray(wt)[None, :]
     xi_, th_, e_ = xi[:, None], theta_b[:, None], e[:, None]
     psi = th_ * t
     sp, cp = jnp.sin(psi), jnp.cos(psi)
@@ -239,22 +299,25 @@ def _wall_average(xi, theta_b, e, mu, beta0, friction, n_psi, n_r):
     # mean(E2 cos psi) = sinc(theta_b) (1 + xi^2 sin^2 theta_b / 3) / 2.
     sin_tb = jnp.sin(theta_b)
     n0 = 0.5 * jnp.sinc(theta_b / np.pi) * (1.0 + xi * xi * sin_tb * sin_tb / 3.0)
-    s0 = 0.5 * jnp.sum(wt * e2_odd(a) * sp, axis=-1)
-    d0 = 0.5 * jnp.sum(wt * e3_even(a), axis=-1)
-    big_n = (1.0 + e) * n0
-    big_s = (1.0 + e) * s0
-    big_d = 0.5 * (1.0 - e * e) * d0
+    rows = [e2_odd(a) * sp, e3_even(a)]
     if friction:
-        b = xi_ * cp
-        mu_, be_ = mu[:, None, None], beta0[:, None, None]
-        # contacts at +psi (index 0) and -psi (index 1), in one call
+        # contacts at +psi (index 0) and -psi (index 1) in one call: a -> -a, b unchanged
+        sign = jnp.asarray([1.0, -1.0])[None, :, None]
         ft, dt = friction_terms(
-            jnp.stack([a, -a], axis=1), jnp.stack([b, b], axis=1), e_[:, None], mu_, be_, n_r
+            a[:, None, :] * sign, jnp.broadcast_to((xi_ * cp)[:, None, :], (xi.shape[0], 2) + sp.shape[1:]),
+            e_[:, None], mu[:, None, None], beta0[:, None, None], n_r
         )
         fp, fm, dp, dm = ft[:, 0], ft[:, 1], dt[:, 0], dt[:, 1]
-        big_n = big_n - 0.5 * jnp.sum(wt * sp * (fp - fm), axis=-1)
-        big_s = big_s + 0.5 * jnp.sum(wt * cp * (fp + fm), axis=-1)
-        big_d = big_d + 0.5 * jnp.sum(wt * (dp + dm), axis=-1)
+        rows += [sp * (fp - fm), cp * (fp + fm), dp + dm]
+    # every psi mean in one reduction (one kernel)
+    sums = 0.5 * jnp.einsum("kbp,p->kb", jnp.stack(rows), jnp.asarray(wt))
+    big_n = (1.0 + e) * n0
+    big_s = (1.0 + e) * sums[0]
+    big_d = 0.5 * (1.0 - e * e) * sums[1]
+    if friction:
+        big_n = big_n - sums[2]
+        big_s = big_s + sums[3]
+        big_d = big_d + sums[4]
     return big_n, big_s, big_d
 
 

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._collision import broadcast_flat, wall_average
+from ._collision import broadcast_flat, wall_ratios
 
 
 __all__ = [
@@ -222,10 +222,7 @@ def bumpy_wall_ratios(
         return s.reshape(shape), d.reshape(shape)
 
     def ratios(x):
-        big_n, big_s, big_d = wall_average(
-            x, th_f, e_f, mu_f, b0_f, friction=friction, n_psi=n_quad, n_r=n_r
-        )
-        return big_s / big_n, big_d / big_n
+        return wall_ratios(x, th_f, e_f, mu_f, b0_f, friction=friction, n_psi=n_quad, n_r=n_r)
 
     if large_slip:
         s, d = ratios(xi_f)

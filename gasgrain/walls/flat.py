@@ -56,7 +56,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._collision import broadcast_flat, wall_average
+from ._collision import broadcast_flat, wall_ratios
 
 
 __all__ = ["flat_wall_ratios", "JENKINS_LOUGE_FACTOR", "MAXWELLIAN_FACTOR"]
@@ -114,10 +114,7 @@ def flat_wall_ratios(
     shape, (xi_f, e_f, mu_f, b0_f) = broadcast_flat(xi, e_w, mu_w, beta0_w)
     if model == "quadrature":
         zero = jnp.zeros_like(xi_f)
-        big_n, big_s, big_d = wall_average(
-            xi_f, zero, e_f, mu_f, b0_f, friction=True, n_psi=1, n_r=n_r
-        )
-        s, d = big_s / big_n, big_d / big_n
+        s, d = wall_ratios(xi_f, zero, e_f, mu_f, b0_f, friction=True, n_psi=1, n_r=n_r)
     elif model == "sliding":
         sgn = xi_f / jnp.sqrt(xi_f * xi_f + sign_width * sign_width)
         s = mu_f * sgn

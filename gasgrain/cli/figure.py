@@ -1,0 +1,154 @@
+"""``gasgrain figure NAME``: reproduce a figure of the source papers.
+
+Figures are kept in a registry, :data:`FIGURES`: each entry is a :class:`Figure` with a help
+line, a function adding its options to its sub-parser, and a runner taking the argparse
+namespace. Register a new one with :func:`register` (``fig2`` will join ``fig3``).
+
+``gasgrain figure fig3 [--scene SCENE] [--set KEY=VALUE ...] [--nu 0.05 --nu 0.40]
+[--delta 0.2] [--out DIR]`` — P1 Fig. 3 (:mod:`inference.fig3`): relative variation of the
+depth-averaged sqrt(T)/dU profile when R_diss changes by ±delta, re-solved and predicted to
+first order from implicit gradients, at the Fig. 2 conditions (default scene
+``microgravity-cell``). Writes ``fig3.png``, ``fig3.csv`` (columns ``nu_mean, r_over_d,
+sqrtT_over_dU, resolved_plus, resolved_minus, first_order_plus, first_order_minus``) and
+``summary.json`` (per case: largest variation and largest re-solved vs first-order difference).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ._common import NotConvergedError, OutputStage, UserError, default_out, parse_float
+
+
+__all__ = ["Figure", "FIGURES", "register", "add_parser", "run_fig3"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Figure:
+    """One reproducible figure: ``add_arguments(parser)`` and ``run(args) -> exit code``."""
+
+    help: str
+    add_arguments: Callable
+    run: Callable
+
+
+FIGURES: dict[str, Figure] = {}
+
+
+def register(name: str, help: str, add_arguments: Callable, run: Callable) -> None:
+    """Add a figure to :data:`FIGURES` (its sub-parser is built by :func:`add_parser`)."""
+    FIGURES[name] = Figure(help, add_arguments, run)
+
+
+def add_parser(subparsers) -> None:
+    """Register ``figure`` with one sub-command per entry of :data:`FIGURES`."""
+    p = subparsers.add_parser(
+        "figure", help="reproduce a figure of the source papers",
+        description="Reproduce a figure of the source papers: " + ", ".join(
+            f"{k} ({f.help})" for k, f in FIGURES.items()))
+    sub = p.add_subparsers(dest="figure", metavar="NAME", parser_class=type(p))
+    for name, fig in FIGURES.items():
+        q = sub.add_parser(name, help=fig.help, description=fig.help)
+        fig.add_arguments(q)
+        q.add_argument("--out", default=default_out(f"figure-{name}"), metavar="DIR",
+                       help="output folder (default: %(default)s)")
+        q.set_defaults(func=fig.run)
+    p.set_defaults(func=_no_figure)
+
+
+def _no_figure(args) -> int:
+    raise UserError(f"figure: name a figure ({', '.join(FIGURES)})")
+
+
+# --------------------------------------------------------------------------- fig3
+def _fig3_arguments(q) -> None:
+    q.add_argument("--scene", default="microgravity-cell", metavar="SCENE",
+                   help="base scene (default %(default)s: P1 Fig. 2 conditions)")
+    q.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one scene value, e.g. --set geometry.cells=32 (repeatable)")
+    q.add_argument("--nu", dest="nu", action="append", type=parse_float, default=None,
+                   metavar="NU", help="mean solid fraction(s) (default: 0.05 and 0.40)")
+    q.add_argument("--delta", type=parse_float, default=0.2,
+                   help="relative change of R_diss (default %(default)s)")
+
+
+def run_fig3(args) -> int:
+    from .inference import load_cell
+
+    scene, model, params = load_cell(args.scene, args.overrides)
+    if scene.dry:
+        raise UserError("flow.stokes=inf: Fig. 3 needs the gas (a finite flow.stokes)")
+    if not model.effects.gas_dissipation:
+        raise UserError("effects.gas_dissipation=false: Fig. 3 varies R_diss, which needs it")
+    nus = args.nu or [0.05, 0.40]
+    for nu in nus:
+        if not 0.0 < nu < 0.6:
+            raise UserError(f"--nu={nu} is outside the allowed range (0, 0.6)")
+    if not 0.0 < args.delta < 1.0:
+        raise UserError(f"--delta={args.delta} is outside the allowed range (0, 1)")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+
+    from inference.fig3 import fig3_cases
+
+    cases = fig3_cases(model, params, nus, args.delta, progress=True)
+    g0 = scene.material.g0
+    note = "" if g0 == "carnahan_starling" else (
+        f"g0 = {g0} (P1 used Carnahan-Starling, which lets nu pass random close packing in "
+        "the dense outer layer at nu_mean 0.40)")
+    summary = dict(
+        scene=scene.name, stokes=scene.flow.stokes, g0=g0, note=note, delta=args.delta,
+        cells=model.grid.n, effects=dataclasses.asdict(model.effects),
+        quantity="relative variation of sqrt(T)/dU when R_diss -> (1 +- delta) R_diss",
+        cases=[c.summary() for c in cases],
+    )
+    rows = [np.column_stack([np.full(c.y.shape, c.nu_mean), c.r_over_d, c.y, c.resolved_plus,
+                             c.resolved_minus, c.first_order_plus, c.first_order_minus])
+            for c in cases]
+    title = f"P1 Fig. 3: {scene.name}, St={scene.flow.stokes:g}, g0={g0}, R_diss x (1±{args.delta:g})"
+    with OutputStage(out) as st:
+        np.savetxt(st.path("fig3.csv"), np.vstack(rows), fmt="%.10g", delimiter=",",
+                   comments="", header="nu_mean,r_over_d,sqrtT_over_dU,resolved_plus,"
+                                       "resolved_minus,first_order_plus,first_order_minus")
+        st.write_json("summary.json", summary)
+        _plot_fig3(cases, st.path("fig3.png"), title)
+    for c in cases:
+        print(f"nu_mean {c.nu_mean:g}: max |variation| {c.max_abs_variation:.3g}, max |re-solved"
+              f" - first order| {c.max_abs_difference:.2g}")
+    if not all(c.converged for c in cases):
+        raise NotConvergedError(f"fig3: a solve did not converge; wrote {out}")
+    print(f"wrote {', '.join(st.names)} to {out}")
+    return 0
+
+
+def _plot_fig3(cases, path, title) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 4), squeeze=False)
+    for ax, c in zip(axes[0], cases):
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.plot(c.r_over_d, c.resolved_plus, "C0-", label=f"re-solved +{c.delta:g}")
+        ax.plot(c.r_over_d, c.first_order_plus, "C0--", label="first order")
+        ax.plot(c.r_over_d, c.resolved_minus, "C3-", label=f"re-solved -{c.delta:g}")
+        ax.plot(c.r_over_d, c.first_order_minus, "C3--", label="first order")
+        ax.set_title(f"nu_mean={c.nu_mean:g}; max|diff|={c.max_abs_difference:.2g}",
+                     fontsize=9)
+        ax.set_xlabel("r/d")
+        ax.set_ylabel("relative variation of sqrt(T)/dU")
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+register("fig3", "P1 Fig. 3: sensitivity of the sqrt(T) profile to R_diss (+-20 %)",
+         _fig3_arguments, run_fig3)

@@ -1,0 +1,264 @@
+"""Solving the 2D (r, z) microgravity Couette cell with flat frictional side walls.
+
+Entry points (mirroring :mod:`couette` for the 1D cell):
+
+- :func:`solve_couette2d` — damped Newton (pseudo-transient continuation) on the residual of
+  :mod:`couette2d_residual`; returns the solver record.
+- :func:`steady_state` — converged ``(Y, z)`` as a differentiable function of
+  :class:`Couette2DParams` (implicit differentiation: jvp, grad, vmap).
+- :func:`observables` — 2D fields and depth-averaged profile.
+- :func:`solve_scene_2d` — scene in, :class:`~gasgrain.scenes.couette.CouetteResult` out
+  (``gasgrain solve`` calls it when ``geometry.dimensions == 2``).
+
+Linear algebra. Each radial column (all z cells and ``ln p``) is one block of ``M = m (nz+2)
++ 1`` unknowns, so the Newton Jacobian is bordered block-tridiagonal across r with dense
+z-blocks. It is assembled exactly by ``3 M + 2`` coloured products and factorised by block
+Thomas (``gasgrain.solver``): ``O(3 M)`` residual evaluations and ``O(nr M**3)`` flops per
+step. This is the "exact block-tridiagonal factorisation across r of dense z-blocks" option of
+issue 4; no Krylov iterations are made (``gmres_iterations_total`` = 0). The implicit
+derivatives use the same factorisation (and its transpose for reverse mode).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import solver as _solver
+from .couette import CouetteResult, PTC_DT0, PTC_DT0_WARM, _validity_warnings
+from .couette2d_balances import balances
+from .couette2d_model import Couette2DModel, Couette2DParams, model2d_from_scene, params2d_from_scene
+from .couette2d_residual import initial_guess, make_residual, ptc_mask, residual_parts
+
+
+__all__ = [
+    "solve_couette2d", "solve_robust_2d", "steady_state", "steady_state_with_info",
+    "observables", "solve_scene_2d", "continuation_2d",
+]
+
+
+def _solver_kwargs(model: Couette2DModel):
+    b = model.base
+    return dict(rtol=b.tol, atol=b.tol, max_steps=b.max_steps, ptc_dt0=PTC_DT0,
+                ptc_mask=ptc_mask(model))
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled(model: Couette2DModel):
+    """Jitted residual, solver and guess of one 2D model structure (params traced)."""
+    fn = make_residual(model)
+    kw = _solver_kwargs(model)
+
+    @jax.jit
+    def run(params, Y0, z0, dt0):
+        return _solver.solve_structured(fn, Y0, z0, params, **{**kw, "ptc_dt0": dt0})
+
+    @jax.jit
+    def guess(params):
+        return initial_guess(model, params)
+
+    return fn, run, guess
+
+
+def _ok(sol) -> bool:
+    return bool(sol.result == _solver.RESULTS.successful)
+
+
+def solve_couette2d(model: Couette2DModel, params: Couette2DParams, Y0=None, z0=None):
+    """Newton with pseudo-transient continuation from the z-uniform shear-state guess, or from
+    a converged neighbour ``Y0, z0`` (warm start, essentially plain Newton)."""
+    fn, run, guess = _compiled(model)
+    if Y0 is None:
+        Y0, z0 = guess(params)
+        return run(params, Y0, z0, jnp.asarray(PTC_DT0))
+    return run(params, Y0, z0, jnp.asarray(PTC_DT0_WARM))
+
+
+def solve_robust_2d(model: Couette2DModel, params: Couette2DParams, n_steps=8):
+    """:func:`solve_couette2d`; if it fails and the cell has gas, continuation in St from the
+    nearly dry cell (St = 1e4) to the target. Returns ``(solution, stokes_path)``."""
+    import equinox as eqx
+
+    sol = solve_couette2d(model, params)
+    ef = model.base.effects
+    if _ok(sol) or ef.dry or float(params.base.stokes) >= 1e4:
+        return sol, []
+    path, Y, z = [], None, None
+    for St in np.geomspace(1e4, float(params.base.stokes), n_steps):
+        p = eqx.tree_at(lambda q: q.base.stokes, params, jnp.asarray(St, jnp.float64))
+        sol = solve_couette2d(model, p, Y, z)
+        path.append(float(St))
+        if not _ok(sol):
+            return sol, path
+        Y, z = sol.Y, sol.z
+    return sol, path
+
+
+def steady_state_with_info(model: Couette2DModel, params: Couette2DParams, Y0=None, z0=None):
+    """``((Y, z), info)``, differentiable in ``params`` by the implicit function theorem."""
+    fn = make_residual(model)
+    kw = _solver_kwargs(model)
+    if Y0 is None:
+        Y0, z0 = initial_guess(model, jax.lax.stop_gradient(params))
+    else:
+        kw["ptc_dt0"] = PTC_DT0_WARM
+    return _solver.steady_state(fn, Y0, z0, params, **kw)
+
+
+def steady_state(model: Couette2DModel, params: Couette2DParams, Y0=None, z0=None):
+    """Converged ``(Y, z)`` of the 2D cell as a differentiable function of ``params``."""
+    return steady_state_with_info(model, params, Y0, z0)[0]
+
+
+def observables(model: Couette2DModel, params: Couette2DParams, Y, z) -> dict:
+    """2D fields on the interior cells (``(nr, nz)``, units of d and dU) with coordinates, and
+    their depth averages under ``"profile"`` (1D column names; ``sqrtT_over_dU`` is the depth
+    average of sqrt(T), the quantity of P1 Fig. 2)."""
+    s = residual_parts(Y, z[0], params, model)["state"]
+    I = (slice(1, -1), slice(1, -1))  # noqa: E741
+    f = {
+        "r_over_d": jnp.asarray(model.base.grid.centres[1:-1]),
+        "z_over_d": jnp.asarray(model.z_centres[1:-1]),
+        "nu": s.nu[I],
+        "T_over_dU2": s.T[I],
+        "sqrtT_over_dU": jnp.sqrt(s.T[I]),
+        "us_over_dU": s.u[I],
+    }
+    if model.base.effects.gas_momentum:
+        f["ug_over_dU"] = s.ug[I]
+    prof = {"r_over_d": f["r_over_d"]}
+    for k, v in f.items():
+        if k not in ("r_over_d", "z_over_d"):
+            prof[k] = jnp.mean(v, axis=1)  # uniform dz
+    f["profile"] = prof
+    return f
+
+
+def _failure_report(model, params, sol, fn) -> dict:
+    F_loc, F_glob = fn(sol.Y, sol.z, params)
+    F = np.abs(np.asarray(F_loc))
+    F = np.where(np.isfinite(F), F, np.inf)
+    i, k = np.unravel_index(int(np.argmax(F)), F.shape)
+    nz2 = model.nz + 2
+    if k == F.shape[1] - 1:
+        eq, j = "radial balance", None
+    else:
+        eq, j = model.equations[k // nz2], int(k % nz2)
+    hist = [float(h) for h in np.asarray(sol.residual_history) if np.isfinite(h)]
+    return dict(
+        residual_history=hist,
+        dominant_equation=eq,
+        dominant_cell=[int(i), j],
+        dominant_location_r_over_d=float(model.base.grid.centres[i]),
+        dominant_location_z_over_d=None if j is None else float(model.z_centres[j]),
+        dominant_is_wall=bool(i in (0, model.nr + 1) or j in (0, nz2 - 1)),
+        global_constraint_residual=float(np.abs(np.asarray(F_glob)).max()),
+        result=_solver.RESULTS[sol.result] or "successful",
+        suggestions=[
+            "raise numerics.max_steps",
+            "refine geometry.cells / geometry.cells_z",
+            "continue from a nearby converged scene (larger flow.stokes, nu_mean nearer 0.3)",
+        ],
+    )
+
+
+def solve_scene_2d(scene, progress: bool = False) -> CouetteResult:
+    """Solve a 2D Couette scene (``geometry.dimensions = 2``); outputs as
+    :func:`gasgrain.scenes.couette.solve_scene`, plus ``.fields`` (2D arrays and coordinates
+    for ``fields.npz``). ``progress`` is accepted for interface compatibility."""
+    model, params = model2d_from_scene(scene), params2d_from_scene(scene)
+    fn, run, guess = _compiled(model)
+    t0 = time.perf_counter()
+    Y0, z0 = guess(params)
+    run.lower(params, Y0, z0, jnp.asarray(PTC_DT0)).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol, path = solve_robust_2d(model, params)
+    jax.block_until_ready(sol.Y)
+    solve_s = time.perf_counter() - t0
+    converged = _ok(sol)
+    g = model.base.grid
+    St = float(scene.flow.stokes)
+    summary = dict(
+        scene=getattr(scene, "name", "scene"),
+        converged=converged,
+        dimensions=2,
+        newton_iterations=int(sol.steps),
+        gmres_iterations_total=0,
+        linear_solver="exact block-tridiagonal LU across r of dense z-blocks (no Krylov)",
+        residual_norm=float(sol.residual_norm),
+        stokes=St if math.isfinite(St) else "inf",
+        stokes_definition="St = tau_s dU / W, W = distance between bump-centre planes",
+        gap_over_radius=g.gap / (0.5 * (g.r_inner + g.r_outer)) if g.kind == "annulus" else 0.0,
+        cells=g.n,
+        cells_z=model.nz,
+        depth=model.depth,
+        side_wall_model=model.side_model,
+        effects=dataclasses.asdict(model.base.effects),
+        stokes_continuation=path,
+        timing=dict(compile_s=compile_s, solve_s=solve_s),
+    )
+    if not converged:
+        summary["warnings"] = []
+        return CouetteResult(converged=False, profile={}, summary=summary,
+                             failure=_failure_report(model, params, sol, fn))
+    obs = observables(model, params, sol.Y, sol.z)
+    prof = {k: np.asarray(v) for k, v in obs.pop("profile").items()}
+    fields = {k: np.asarray(v) for k, v in obs.items()}
+    parts = residual_parts(sol.Y, sol.z[0], params, model)
+    wall, side = parts["wall"], parts["side"]
+    wall_1d = dict(v=np.asarray(wall["v"])[:, 1:-1].ravel(), T_w=np.asarray(wall["T_w"])[:, 1:-1].ravel())
+    summary["warnings"] = _validity_warnings(model.base, params.base, prof, wall_1d)
+    if model.base.effects.gas_dissipation and fields["nu"].max() > 0.45 >= prof["nu"].max():
+        summary["warnings"].append(
+            f"nu reaches {fields['nu'].max():.3f} locally: Sangani's k1 fit is untested above ~0.45")
+    summary["balances"] = {k: float(v) for k, v in balances(sol.Y, sol.z, params, model).items()}
+    v = np.asarray(wall["v"])[:, 1:-1]
+    summary["wall_slip_over_dU"] = dict(inner=float(v[0].mean()), outer=float(v[1].mean()))
+    vs = np.asarray(side["v"])[:, 1:-1]
+    summary["side_wall_slip_over_dU"] = dict(bottom_max=float(np.abs(vs[0]).max()),
+                                             top_max=float(np.abs(vs[1]).max()))
+    if model.base.effects.gas_momentum:
+        d = np.abs(fields["ug_over_dU"] - fields["us_over_dU"])
+        summary["max_gas_solid_slip_over_dU"] = float(d.max())
+    return CouetteResult(converged=True, profile=prof, summary=summary, fields=fields,
+                         Y=sol.Y, z=sol.z)
+
+
+def continuation_2d(scene, key: str, values, progress: bool = True):
+    """Solve the 2D ``scene`` for each value of the dotted ``key`` (e.g. ``"flow.stokes"``,
+    the Fig. 2 study), warm-starting each Newton solve from the previous converged state
+    (cold start, then St continuation, if a warm start fails). Returns a list of
+    :class:`CouetteResult` with ``.profile`` (depth averages) and ``.fields``; a key that
+    changes the model structure (grid, effects) recompiles."""
+    from ..progress import progress_bar
+    from .spec import apply_overrides
+
+    results, Y, z = [], None, None
+    for v in progress_bar(list(values), desc=f"2D sweep {key}", disable=not progress):
+        val = f"{v!r}" if isinstance(v, str) else f"{float(v)!r}"
+        sc = apply_overrides(scene, [f"{key}={val}"])
+        model, params = model2d_from_scene(sc), params2d_from_scene(sc)
+        sol = None
+        if Y is not None and Y.shape == (model.nr + 2, model.block_size):
+            sol = solve_couette2d(model, params, Y, z)
+        if sol is None or not _ok(sol):
+            sol, _ = solve_robust_2d(model, params)
+        ok = _ok(sol)
+        prof, fields = {}, None
+        if ok:
+            Y, z = sol.Y, sol.z
+            obs = observables(model, params, sol.Y, sol.z)
+            prof = {k: np.asarray(a) for k, a in obs.pop("profile").items()}
+            fields = {k: np.asarray(a) for k, a in obs.items()}
+        results.append(CouetteResult(
+            converged=ok, profile=prof, fields=fields, Y=sol.Y, z=sol.z,
+            summary=dict(value=v, newton_iterations=int(sol.steps)),
+        ))
+    return results
