@@ -39,6 +39,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -74,9 +75,9 @@ QUICK_EXTRA = ("effects.bump_friction=false",)
 WARM_NU = 0.29  # the converged neighbour a warm start begins from
 FULL = dict(sizes=[64, 128, 256, 512, 1024, 2048], ref=4096, dense=[64, 128, 256, 512],
             hybr=[64, 128, 256], grad=[256], f32=[64, 128, 256, 512, 1024, 2048],
-            repeats=5, budget=10.0)
+            repeats=7, budget=10.0, overlap_f32=False, name="full")
 QUICK = dict(sizes=[16], ref=16, dense=[16], hybr=[16], grad=[16], f32=[16], repeats=1,
-             budget=1.0)
+             budget=1.0, overlap_f32=True, name="quick")
 N_COMMON = 129  # common points of the profile error
 
 
@@ -312,15 +313,25 @@ def f32_worker(spec_path, out_path):
     Path(out_path).write_text(json.dumps(rows))
 
 
-def run_f32(sizes, overrides, common, steps, reps, budget):
-    with tempfile.TemporaryDirectory() as tmp:
-        spec, out = Path(tmp) / "spec.json", Path(tmp) / "out.json"
-        spec.write_text(json.dumps(dict(sizes=sizes, overrides=list(overrides),
-                                        common=list(common), steps=steps, repeats=reps,
-                                        budget=budget)))
-        subprocess.run([sys.executable, str(Path(__file__).resolve()), "--_f32-worker",
-                        str(spec), str(out)], check=True, env=dict(os.environ))
+def start_f32(sizes, overrides, common, steps, reps, budget):
+    """Launch the float32 worker; :func:`finish_f32` waits for it and returns its rows."""
+    tmp = tempfile.TemporaryDirectory()
+    spec, out = Path(tmp.name) / "spec.json", Path(tmp.name) / "out.json"
+    spec.write_text(json.dumps(dict(sizes=sizes, overrides=list(overrides), common=list(common),
+                                    steps=steps, repeats=reps, budget=budget)))
+    proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--_f32-worker",
+                             str(spec), str(out)], env=dict(os.environ))
+    return proc, tmp, out
+
+
+def finish_f32(handle):
+    proc, tmp, out = handle
+    try:
+        if proc.wait() != 0:
+            raise RuntimeError(f"float32 worker failed with exit code {proc.returncode}")
         return json.loads(out.read_text())
+    finally:
+        tmp.cleanup()
 
 
 # ----------------------------------------------------------------------------- the run
@@ -333,6 +344,7 @@ def errors(row, ref):
 
 
 def run(cfg, overrides, float32=True):
+    t_start = time.perf_counter()
     info = machine_info()
     progress(f"couette_1d: {SCENE} with {' '.join(overrides)}; {info['cpu']}, "
              f"{info['logical_cpus']} CPUs, jax {info['jax']}")
@@ -343,6 +355,7 @@ def run(cfg, overrides, float32=True):
     for n in sizes:
         row, ctxs[n] = structured_case(n, overrides, common, reps, budget)
         rows.append(row)
+    _round_robin(rows, ctxs, reps, budget)
     if cfg["ref"] in ctxs:  # (--quick) the reference is one of the sizes
         ref = dict(next(r for r in rows if r["n"] == cfg["ref"]))
     else:
@@ -350,19 +363,48 @@ def run(cfg, overrides, float32=True):
     for r in rows:
         r.update(errors(r, ref))
     by_n = {r["n"]: r for r in rows}
-    dense = [dense_case(ctxs[n], min(reps, 3), 2 * budget) for n in cfg["dense"]]
-    hybr = [hybr_case(ctxs[n], min(reps, 3), 2 * budget) for n in cfg["hybr"]]
-    grad = [grad_case(ctxs[n], by_n[n], reps, budget) for n in cfg["grad"]]
-    f32 = []
+    f32, handle = [], None
     if float32 and cfg["f32"]:
         steps = {str(n): by_n[n]["steps"] if n in by_n else 60 for n in cfg["f32"]}
-        f32 = run_f32(cfg["f32"], overrides, common, steps, reps, budget)
+        launch = lambda: start_f32(cfg["f32"], overrides, common, steps, reps, budget)  # noqa: E731
+        if cfg["overlap_f32"]:  # --quick: run it beside the rest (its timings mean nothing)
+            handle = launch()
+    try:
+        dense = [dense_case(ctxs[n], min(reps, 3), 2 * budget) for n in cfg["dense"]]
+        hybr = [hybr_case(ctxs[n], min(reps, 3), 2 * budget) for n in cfg["hybr"]]
+        grad = [grad_case(ctxs[n], by_n[n], reps, budget) for n in cfg["grad"]]
+    except BaseException:
+        if handle is not None:
+            handle[0].kill()
+            handle[0].wait()
+            handle[1].cleanup()
+        raise
+    if float32 and cfg["f32"]:
+        f32 = finish_f32(handle or launch())
         for r in f32:
             r.update(errors(r, ref))
     for r in rows + [ref] + f32:
         r.pop("profile", None)
     return dict(info=info, overrides=list(overrides), cfg=cfg, rows=rows, ref=ref, dense=dense,
-                hybr=hybr, grad=grad, f32=f32)
+                hybr=hybr, grad=grad, f32=f32, wall_s=time.perf_counter() - t_start,
+                load_end=tuple(round(x, 2) for x in os.getloadavg()))
+
+
+def _round_robin(rows, ctxs, reps, budget):
+    """Time the cold and warm solves of all sizes again, in turn (n = 64, 128, ..., 64, ...),
+    and keep the best of both passes: a ratio between sizes is then not biased by a change
+    of machine load between the blocks of the first pass."""
+    dt_cold, dt_warm = jnp.asarray(couette.PTC_DT0), jnp.asarray(couette.PTC_DT0_WARM)
+    fns = {}
+    for r in rows:
+        c = ctxs[r["n"]]
+        fns[("cold", r["n"])] = lambda c=c: c["exe"](c["params"], c["Y0"], c["z0"], dt_cold)
+        fns[("warm", r["n"])] = lambda c=c: c["exe"](c["params"], c["Yw"], c["zw"], dt_warm)
+    ts = best_of_interleaved(fns, reps, budget * len(rows))
+    for r in rows:
+        for kind in ("cold", "warm"):
+            r[kind] = min(r[kind], ts[(kind, r["n"])].best)
+    progress("round robin: " + ", ".join(f"n={r['n']} {1e3 * r['cold']:.1f} ms" for r in rows))
 
 
 # ----------------------------------------------------------------------------- report
@@ -375,7 +417,7 @@ def targets(res):
     hyb = hb[256]["warm"]["time"] / hb[256]["newton_warm"] if 256 in hb else None
     g = res["grad"][0] if res["grad"] else None
     return [
-        ("structured solve time(1024) / time(128)", lin, 12.0, False),
+        ("structured solve time(1024) / time(128), cold start", lin, 12.0, False),
         ("dense jacfwd+LU / structured at n = 512", den, 20.0, True),
         ("scipy hybr / structured at n = 256 (warm start)", hyb, 100.0, True),
         (f"implicit backward pass / forward solve (n = {g['n'] if g else '-'})",
@@ -390,14 +432,19 @@ def report(res) -> str:
     cfg, ref = res["cfg"], res["ref"]
     lines = ["# 1D Couette cell: structured Newton performance", "",
              "Generated by `benchmarks/couette_1d.py`"
-             + (" --quick" if cfg is QUICK else "") + "; all numbers from one run.", ""]
+             + (" --quick" if cfg["name"] == "quick" else "") + f"; all numbers from one run "
+             f"({res['wall_s'] / 60:.1f} min, compiles included).", ""]
     lines += machine_markdown(res["info"])
+    lines += [f"- load average (1, 5, 15 min) at the end: {res['load_end']} (other processes "
+              "shared the CPUs when this is above the number of CPUs: best-of-k times, and "
+              "ratios from interleaved calls, limit the bias)"]
     lines += [
         f"- scene `{SCENE}` with `{' '.join(res['overrides'])}` (St = 50, gas dissipation, "
         "curvature, large slip" + (", bump friction off" if "effects.bump_friction=false"
                                    in res["overrides"] else ", bump friction") + ")",
         "- times: best of k calls of the ahead-of-time compiled solve (`lower().compile()`, "
-        "reported separately), each ended by `block_until_ready`; cold = from "
+        "reported separately), each ended by `block_until_ready` (structured sweep: best of a "
+        "first pass per size and a round-robin pass over all sizes); cold = from "
         "`initial_guess` with pseudo-transient continuation (as `solve_couette`), warm = from "
         f"the converged state at nu_mean = {WARM_NU} (as a continuation step)", "",
         "## Targets", ""]

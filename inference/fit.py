@@ -318,6 +318,7 @@ def profile_likelihood(model, params, data, names, target: str, result: FitResul
     v_hat, s = float(result.values[k]), float(result.stderr[k])
     th_hat = float(to_unconstrained((target,), np.array([v_hat]))[0])
     dth = s / float(dvalue_dtheta((target,), np.array([v_hat]))[0])  # stderr in theta
+    dth = float(np.clip(dth, 1e-12, 5.0)) if np.isfinite(dth) else 5.0  # unidentified: cap
     grid_th = th_hat + np.linspace(-span, span, n_points) * dth
     grid = np.asarray(from_unconstrained((target,), grid_th[:, None]))[:, 0]
     others = tuple(n for n in names if n != target)

@@ -49,7 +49,8 @@ class SensitivityMap:
     """Result of :func:`sensitivity_map`; arrays are numpy.
 
     ``S[j, i, k]`` = :math:`\\partial\\ln y_i/\\partial\\ln p_k` at sweep value ``j``;
-    ``y[j, i]`` the profile; ``r_over_d[i]``; ``ok[j]`` converged; ``S_fd`` and
+    ``y[j, i]`` the profile; ``r_over_d[i]``; ``ok[j]`` converged (NaN rows where not);
+    ``S_fd`` and
     ``fd_max_rel_diff`` with ``check_fd``.
     """
 
@@ -129,7 +130,9 @@ def sensitivity_map(model, params, names, sweep_key: str | None = None, sweep_va
     ev = forward.evaluate_batch(model, pb, **kw)
     r = np.asarray(backend.observables(model, params, ev.Y[0], ev.z[0])["r_over_d"])
     S = _elasticities(ev, pb, names)
-    out = SensitivityMap(names, sweep_key, values, r, ev.y, S, ev.ok)
+    S = np.where(ev.ok[:, None, None], S, np.nan)  # failed solves are NaN, never garbage
+    out = SensitivityMap(names, sweep_key, values, r, np.where(ev.ok[:, None], ev.y, np.nan),
+                         S, ev.ok)
     if not check_fd:
         return out
     b, p = S.shape[0], len(names)

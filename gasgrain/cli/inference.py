@@ -213,7 +213,7 @@ def run_sensitivity(args) -> int:
     print(msg + f"; wrote {', '.join(st.names)} to {out}")
     if not sm.ok.all():
         print(f"gasgrain: warning: {int((~sm.ok).sum())} sweep point(s) did not converge "
-              "(NaN-free values are kept; see summary.json converged)", file=sys.stderr)
+              "(their rows are NaN; see summary.json converged)", file=sys.stderr)
     return 0
 
 

@@ -33,13 +33,15 @@ import numpy as np
 from .. import solver as _solver
 from .couette import CouetteResult, PTC_DT0, PTC_DT0_WARM, _validity_warnings
 from .couette2d_balances import balances
-from .couette2d_model import Couette2DModel, Couette2DParams, model2d_from_scene, params2d_from_scene
+from .couette2d_model import (
+    Couette2DModel, Couette2DParams, model2d_from_scene, params2d_from_scene,
+)
 from .couette2d_residual import initial_guess, make_residual, ptc_mask, residual_parts
 
 
 __all__ = [
     "solve_couette2d", "solve_robust_2d", "steady_state", "steady_state_with_info",
-    "observables", "solve_scene_2d", "continuation_2d",
+    "observables", "solve_scene_2d", "continuation_2d", "plot_fields",
 ]
 
 
@@ -213,11 +215,12 @@ def solve_scene_2d(scene, progress: bool = False) -> CouetteResult:
     fields = {k: np.asarray(v) for k, v in obs.items()}
     parts = residual_parts(sol.Y, sol.z[0], params, model)
     wall, side = parts["wall"], parts["side"]
-    wall_1d = dict(v=np.asarray(wall["v"])[:, 1:-1].ravel(), T_w=np.asarray(wall["T_w"])[:, 1:-1].ravel())
+    wall_1d = {k: np.asarray(wall[k])[:, 1:-1].ravel() for k in ("v", "T_w")}
     summary["warnings"] = _validity_warnings(model.base, params.base, prof, wall_1d)
     if model.base.effects.gas_dissipation and fields["nu"].max() > 0.45 >= prof["nu"].max():
         summary["warnings"].append(
-            f"nu reaches {fields['nu'].max():.3f} locally: Sangani's k1 fit is untested above ~0.45")
+            f"nu reaches {fields['nu'].max():.3f} locally: Sangani's k1 fit is untested above"
+            " ~0.45")
     summary["balances"] = {k: float(v) for k, v in balances(sol.Y, sol.z, params, model).items()}
     v = np.asarray(wall["v"])[:, 1:-1]
     summary["wall_slip_over_dU"] = dict(inner=float(v[0].mean()), outer=float(v[1].mean()))
@@ -262,3 +265,25 @@ def continuation_2d(scene, key: str, values, progress: bool = True):
             summary=dict(value=v, newton_iterations=int(sol.steps)),
         ))
     return results
+
+
+def plot_fields(result: CouetteResult, path) -> None:
+    """Save maps of sqrt(T)/dU, nu and u_s/dU over (r/d, z/d) of a converged 2D result
+    (the ``fields.png`` of ``gasgrain solve``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f = result.fields
+    r, z = f["r_over_d"], f["z_over_d"]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharey=True)
+    for ax, (key, label) in zip(axes, (("sqrtT_over_dU", r"$\sqrt{T}/\Delta U$"),
+                                       ("nu", r"$\nu$"), ("us_over_dU", r"$u_s/\Delta U$"))):
+        im = ax.pcolormesh(r, z, f[key].T, shading="nearest", cmap="viridis")
+        fig.colorbar(im, ax=ax, label=label)
+        ax.set_xlabel("r/d")
+    axes[0].set_ylabel("z/d")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

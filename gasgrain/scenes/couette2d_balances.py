@@ -20,7 +20,7 @@ import jax.numpy as jnp
 
 from .couette_residual import gas_viscosity, wall_speeds
 from .couette2d_model import Couette2DModel
-from .couette2d_residual import residual_parts, side_speed
+from .couette2d_residual import _strain_r, _strain_z, residual_parts, side_speed
 
 
 __all__ = ["balances"]
@@ -51,8 +51,6 @@ def balances(Y, z, params, model: Couette2DModel) -> dict:
         F_sw = F_sw + jnp.stack([-tau_z[:, 0], tau_z[:, -1]])[:, 1:-1]
         mug_r = gas_viscosity(P, b, 0.5 * (s.nu[1:] + s.nu[:-1]))
         mug_z = gas_viscosity(P, b, 0.5 * (s.nu[:, 1:] + s.nu[:, :-1]))
-        from .couette2d_residual import _strain_r, _strain_z
-
         pr = mug_r * _strain_r(model, s.ug) ** 2
         pz = mug_z * _strain_z(model, s.ug) ** 2
         heat = 0.5 * (pr[1:] + pr[:-1])[:, 1:-1] + 0.5 * (pz[:, 1:] + pz[:, :-1])[1:-1]

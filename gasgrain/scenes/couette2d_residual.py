@@ -124,7 +124,8 @@ def _strain_r(model: Couette2DModel, u):
     g = model.base.grid
     hs = jnp.asarray(g.centre_spacing)[:, None]
     if g.kind == "annulus":
-        return jnp.asarray(g.faces)[:, None] * jnp.diff(u / jnp.asarray(g.centres)[:, None], axis=0) / hs
+        rf, rc = jnp.asarray(g.faces)[:, None], jnp.asarray(g.centres)[:, None]
+        return rf * jnp.diff(u / rc, axis=0) / hs
     return jnp.diff(u, axis=0) / hs
 
 

@@ -21,8 +21,8 @@ Evaluation (primal). With :math:`x = r|b|` and the switch :math:`x_0 = 10`:
 import from the convergent power series and, for :math:`x \ge 30`, the Hankel asymptotic
 series (both summed in float64 with numpy; no cancellation), converted to the monomial basis
 on [0, 1]. Relative error below 3e-12 everywhere, checked against ``scipy.special`` in
-``tests/walls/test_bessel.py``; 4 Horner chains of 13-17 terms instead of the 108-term
-series/asymptotic pair used before (compile time).
+``tests/walls/test_bessel.py``; 4 Horner chains of 13-17 terms instead of the 108 terms of the
+power series (33) and Hankel series (21) used before (compile time).
 
 Derivatives (``jax.custom_jvp``). From :math:`I_0' = I_1` and
 :math:`I_1' = I_0 - I_1/x`:
@@ -36,6 +36,9 @@ Derivatives (``jax.custom_jvp``). From :math:`I_0' = I_1` and
 with ``q`` from :math:`P_1` (no division) where :math:`x < x_0`: exact at ``b = 0``, where the
 piecewise primal (``|b|``, ``sgn b``) would otherwise need care. The JVP is a handful of
 multiplications instead of the derivative of the polynomial graphs. Valid for ``r > 0``.
+:func:`rice_densities` carries these as a ``jax.custom_jvp``; the frictional quadrature
+(:func:`gasgrain.walls._collision.friction_sums`) uses :func:`_rice_all` and the same
+identities in its hand-written JVP.
 """
 
 from __future__ import annotations
@@ -95,25 +98,16 @@ _H0 = _monomial(_h(0), _DEG_LARGE)
 _H1 = _monomial(_h(1), _DEG_LARGE)
 
 
-# The four fits as one coefficient table, highest power first, the degree-12 ones padded with
-# leading zeros: rows P0, P1, H0, H1 (columns of _COEF), evaluated in one Horner loop.
-_N_COEF = _DEG_SMALL + 1
-_COEF = np.zeros((_N_COEF, 4))
-for _j, _c in enumerate((_P0, _P1, _H0, _H1)):
-    _COEF[_N_COEF - len(_c):, _j] = _c
-
-
 def _polys(s, u):
-    """(P0(s), P1(s), H0(u), H1(u)) by one ``fori_loop`` Horner recursion (compact graph)."""
-    y = jnp.stack([s, s, u, u])
-    shape = (4,) + (1,) * jnp.ndim(s)
-    coef = jnp.asarray(_COEF, dtype=y.dtype)
-
-    def step(k, acc):
-        return acc * y + coef[k].reshape(shape)
-
-    out = jax.lax.fori_loop(1, _N_COEF, step, jnp.broadcast_to(coef[0].reshape(shape), y.shape))
-    return out[0], out[1], out[2], out[3]
+    """(P0(s), P1(s), H0(u), H1(u)), Horner, unrolled (XLA fuses them into the consumer
+    kernel; a ``fori_loop`` would add kernels, which cost more compile time than the ops)."""
+    out = []
+    for coef, y in ((_P0, s), (_P1, s), (_H0, u), (_H1, u)):
+        acc = coef[0] * y + coef[1]
+        for c in coef[2:]:
+            acc = acc * y + c
+        out.append(acc)
+    return tuple(out)
 
 
 def scaled_bessel(x):

@@ -48,8 +48,19 @@ switch only moves the split point of an integral whose integrand is continuous t
 :math:`\pm\psi`.
 
 Cost: ``B x 2 x n_psi x n_r`` evaluations of a few ``erf``/``exp``/Bessel calls per call with
-friction (about 1.5e3 per wall face at the defaults), ``B x n_psi`` without. Compiling the
-frictional path takes a few seconds on a 2-core CPU (once per static configuration).
+friction (about 1.5e3 per wall face at the defaults), ``B x n_psi`` without.
+
+Compile time (the frictional path is the costly one). XLA:CPU compiles every fused kernel
+as its own LLVM module (some 40 ms each on 2 cores, more with transcendental functions), so
+what counts is the number of kernels, more than the number of ops. Hence: compact Bessel fits
+(:mod:`._bessel`), ``1 - erf`` rather than ``erfc`` (one op instead of ~180), one stacked
+reduction for all the node sums and one for all the ``psi`` means, and, for derivatives, the
+hand-written JVP of :func:`friction_sums` inside the elementwise ``custom_jvp`` of
+:func:`wall_ratios` (:func:`elementwise_jvp`): every outer ``jvp``/``vjp``/``linearize``
+compiles one forward pass over one-hot tangents with the values batched along, instead of
+transforming the quadrature op by op. Measured on the Couette call pattern (2 faces, CPU time
+of XLA compilation, 2 loaded cores): value + jacfwd + vjp + linearize/vmap 17.8 s before,
+4.4 s after; values and derivatives equal to 2e-13.
 """
 
 from __future__ import annotations
@@ -148,25 +159,33 @@ def friction_terms(a, b, e, mu, beta0, n_r):
     ``r``, where the frictional terms are themselves small); 1e-5 with ``n_r = 24``, below
     3e-9 with ``n_r = 48``.
 
-    Derivatives (``jax.custom_jvp``, exact for this quadrature): with
+    Derivatives (:func:`friction_sums` with tangents; exact for this quadrature): with
     :math:`c_1 = \mu(1+e)`, the integrands :math:`m_t` and the loss are continuous at the
     switch, so their derivatives in :math:`w^*` vanish there
     (:math:`\partial_{w^*} m_t = \varphi^* w^*(c_1 w^* - \alpha r) = 0`, likewise the loss)
     and the partials are taken at fixed :math:`w^*`, from
     :math:`\partial_a U_k = k U_{k-1} + w^{*k}\varphi(w^* - a)`,
     :math:`\partial_a E_k = k E_{k-1}`, the Bessel identities of the Rice densities and the
-    node motion :math:`r = r_{lo}(b) + \mathrm{span}(b)\,t`. All the node sums are one stacked
-    reduction; the JVP graph is a few dozen ops instead of the transformed integrand.
+    node motion :math:`r = r_{lo}(b) + \mathrm{span}(b)\,t`.
     """
+    return friction_sums(*_friction_inputs(a, b, e, mu, beta0), n_r)
+
+
+def _friction_inputs(a, b, e, mu, beta0):
     c1 = mu * (1.0 + e)  # Coulomb impulse per unit normal speed
     alpha = (2.0 / 7.0) * (1.0 + beta0)
-    a, b, c1, alpha = jnp.broadcast_arrays(a, b, c1, alpha)
-    return _friction_core(a, b, c1, alpha, n_r)
+    return tuple(jnp.broadcast_arrays(a, b, c1, alpha))
 
 
-def _friction_sums(a, b, c1, alpha, n_r, tangents=None):
-    """Node sums of :func:`friction_terms`: ``(ft, dt)``; with the tangents of
-    ``(a, b, c1, alpha)`` also ``(t_ft, t_dt)``, contracted at the nodes before the sums."""
+def friction_sums(a, b, c1, alpha, n_r, tangents=None):
+    """Node sums of :func:`friction_terms` in ``c1 = mu (1 + e)``, ``alpha = 2 (1 + beta0)/7``.
+
+    Returns ``(ft, dt)``; with ``tangents`` (of ``a, b, c1, alpha``, arrays) also their
+    tangents, ``((ft, dt), (t_ft, t_dt))``, from the closed-form partials (plain JAX: a
+    hand-written JVP, contracted with the tangents at the nodes). Values and tangents are
+    reduced over the nodes in one stacked reduction, so that every node-level intermediate
+    has one consumer and XLA emits one kernel for all the rows (compile time).
+    """
     t, w_r = legendre_unit(n_r)
     t = jnp.asarray(t).reshape((1,) * jnp.ndim(a) + (-1,))
     a, b, c1, al = a[..., None], b[..., None], c1[..., None], alpha[..., None]
@@ -208,9 +227,6 @@ def _friction_sums(a, b, c1, alpha, n_r, tangents=None):
             - 1.75 * c1 * c1 * l3_a * ta - 3.5 * c1 * l3 * tc
             + k_d * r * t_ru1 + (k_d * tr + (1.0 - 3.5 * al) * r * tal) * r * u1
         )
-        # one stack, one reduction for the values and the tangents: every node-level
-        # intermediate then has a single consumer and XLA emits one kernel for all the rows
-        # (under an outer vmap over tangents the values are batched too; compile time)
         rows = jnp.broadcast_arrays(*rows, t_d1 * mt + d1 * t_mt, t_d0 * diss + d0 * t_diss)
     sums = jnp.einsum("k...r,r->k...", jnp.stack(rows), jnp.asarray(w_r))
     out = span[None, ..., 0] * sums
@@ -220,27 +236,19 @@ def _friction_sums(a, b, c1, alpha, n_r, tangents=None):
     return (out[0], out[1]), (t_out[0], t_out[1])
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
-def _friction_core(a, b, c1, alpha, n_r):
-    return _friction_sums(a, b, c1, alpha, n_r)
-
-
-@_friction_core.defjvp
-def _friction_core_jvp(n_r, primals, tangents):
-    return _friction_sums(*primals, n_r, tangents=tangents)
-
-
-def elementwise_jvp(fn):
+def elementwise_jvp(fn, fn_jvp):
     r"""``jax.custom_jvp`` for ``fn(*xs) -> tuple`` of arrays, elementwise in 1-D inputs.
 
-    Each output element must depend only on the same element of each input (true of the wall
+    ``fn_jvp(primals, tangents) -> (values, tangents)`` is a forward-mode evaluation of ``fn``
+    (here: plain JAX with the hand-written node-level JVP of :func:`friction_sums`). Each
+    output element must depend only on the same element of each input (true of the wall
     averages: one slip and parameter set per element). The rule computes the partial
-    derivatives in all the inputs with a nonzero tangent in one vectorised forward pass
-    (``vmap`` of ``jvp`` over one-hot tangents) and returns their contraction with the
-    tangents. The tangent map is then a few multiply-adds, so reverse mode transposes only
-    those, and every outer transformation (``jvp``, ``vjp``, ``linearize`` with many
-    tangents) traces and compiles the heavy graph once, as one forward-mode pass, instead of
-    transforming it op by op (compile time). The derivatives are those of ``fn`` itself.
+    derivatives in all the inputs with a nonzero tangent in one vectorised pass (``vmap`` of
+    ``fn_jvp`` over one-hot tangents, the values batched along, so that primal and tangent
+    operations share shapes and kernels) and returns their contraction with the tangents. The
+    tangent map is then a few multiply-adds, so reverse mode transposes only those, and every
+    outer transformation (``jvp``, ``vjp``, ``linearize`` with many tangents) compiles the
+    heavy graph once (compile time). Second derivatives differentiate ``fn_jvp``.
     """
     wrapped = jax.custom_jvp(fn)
 
@@ -254,31 +262,53 @@ def elementwise_jvp(fn):
             tan = [jnp.zeros_like(x) for x in p]
             for j, k in enumerate(live):
                 tan[k] = onehot[j] * jnp.ones_like(p[k])
-            return jax.jvp(fn, p, tuple(tan))
+            return fn_jvp(p, tuple(tan))
 
         n = len(live)
         eye = jnp.eye(n, dtype=primals[0].dtype)
-        # the values are batched with the tangents (computed n times): primal and tangent
-        # ops then share shapes and XLA fuses them into the same kernels (compile time)
         reps = [jnp.broadcast_to(x, (n,) + x.shape) for x in primals]
         out, jac = jax.vmap(along)(eye, *reps)  # each jac: (n, B); values repeated
         tan_t = jnp.stack([tangents[k] for k in live])
-        return tuple(o[0] for o in out), tuple(jnp.sum(g * tan_t, axis=0) for g in jac)
+        tan_out = jnp.einsum("onb,nb->ob", jnp.stack(jac), tan_t)  # one kernel
+        return tuple(o[0] for o in out), tuple(tan_out)
 
     wrapped.defjvp(rule, symbolic_zeros=True)
     return wrapped
 
 
 def wall_ratios(xi, theta_b, e, mu, beta0, *, friction, n_psi, n_r):
-    r"""``(S/N, D/N)`` of :func:`wall_average`, differentiated by :func:`elementwise_jvp`."""
+    r"""``(S/N, D/N)`` of :func:`wall_average`; with friction through :func:`elementwise_jvp`.
+
+    Without friction the (cheap) quadrature is differentiated by JAX directly.
+    """
 
     def ratios(*p):
         big_n, big_s, big_d = wall_average(*p, friction=friction, n_psi=n_psi, n_r=n_r)
         return big_s / big_n, big_d / big_n
 
-    if not friction:  # cheap already: plain JAX differentiation
+    if not friction:
         return ratios(xi, theta_b, e, mu, beta0)
-    return elementwise_jvp(ratios)(xi, theta_b, e, mu, beta0)
+
+    def ratios_jvp(p, tp):
+        # psi-level inputs of the friction sums, their tangents by JAX (cheap) ...
+        fin, t_fin = jax.jvp(lambda *q: _psi_level(*q, n_psi)[1], p, tp)
+        # ... the node sums with their hand-written JVP ...
+        fr, t_fr = friction_sums(*fin, n_r, tangents=t_fin)
+        # ... the psi-level rows by JAX, values and tangents in one reduction ...
+        rows, t_rows = jax.jvp(lambda *q: _psi_rows(*q[:2], n_psi, q[2:]), tuple(p[:2]) + tuple(fr),
+                               tuple(tp[:2]) + tuple(t_fr))
+        _, wt = legendre_unit(n_psi)
+        k = rows.shape[0]
+        sums = 0.5 * jnp.einsum("kbp,p->kb", jnp.concatenate([rows, t_rows]), jnp.asarray(wt))
+
+        # ... and the ratios, by JAX again
+        def post(*q):
+            big_n, big_s, big_d = _totals(*q)
+            return big_s / big_n, big_d / big_n
+
+        return jax.jvp(post, (p[0], p[1], p[2], sums[:k]), (tp[0], tp[1], tp[2], sums[k:]))
+
+    return elementwise_jvp(ratios, ratios_jvp)(xi, theta_b, e, mu, beta0)
 
 
 def wall_average(xi, theta_b, e, mu, beta0, *, friction, n_psi, n_r):
@@ -289,32 +319,58 @@ def wall_average(xi, theta_b, e, mu, beta0, *, friction, n_psi, n_r):
     :math:`t = |\psi|/\theta_b \in [0, 1]`; ``theta_b = 0`` (flat wall) is exact with any
     ``n_psi`` (pass ``n_psi=1``). Returns ``(N, S, D)``, each ``(B,)``.
     """
-    t, wt = legendre_unit(n_psi)
-    t = jnp.asarray(t)[None, :]
-    xi_, th_, e_ = xi[:, None], theta_b[:, None], e[:, None]
-    psi = th_ * t
+    if not friction:
+        return _combine(xi, theta_b, e, mu, beta0, n_psi, None)
+    _, fin = _psi_level(xi, theta_b, e, mu, beta0, n_psi)
+    return _combine(xi, theta_b, e, mu, beta0, n_psi, friction_sums(*fin, n_r))
+
+
+def _psi_level(xi, theta_b, e, mu, beta0, n_psi):
+    """Contact angles and the friction-sum inputs ``(a, b, c1, alpha)``, ``(B, 2, n_psi)``:
+    contacts at +psi (index 0) and -psi (index 1): a -> -a, b unchanged."""
+    t, _ = legendre_unit(n_psi)
+    psi = theta_b[:, None] * jnp.asarray(t)[None, :]
     sp, cp = jnp.sin(psi), jnp.cos(psi)
-    a = xi_ * sp
+    sign = jnp.asarray([1.0, -1.0])[None, :, None]
+    a2 = (xi[:, None] * sp)[:, None, :] * sign
+    b2 = jnp.broadcast_to((xi[:, None] * cp)[:, None, :], a2.shape)
+    fin = _friction_inputs(a2, b2, e[:, None, None], mu[:, None, None], beta0[:, None, None])
+    return (sp, cp), fin
+
+
+def _combine(xi, theta_b, e, mu, beta0, n_psi, fr):
+    """``(N, S, D)`` from the frictionless closed forms and the friction sums ``fr``."""
+    _, wt = legendre_unit(n_psi)
+    # every psi mean in one reduction (one kernel)
+    sums = 0.5 * jnp.einsum("kbp,p->kb", _psi_rows(xi, theta_b, n_psi, fr), jnp.asarray(wt))
+    return _totals(xi, theta_b, e, sums)
+
+
+def _psi_rows(xi, theta_b, n_psi, fr):
+    """Integrands of the psi means, ``(K, B, n_psi)``: frictionless S and D, then (with the
+    friction sums ``fr``) the frictional N, S and D."""
+    t, _ = legendre_unit(n_psi)
+    psi = theta_b[:, None] * jnp.asarray(t)[None, :]
+    sp, cp = jnp.sin(psi), jnp.cos(psi)
+    a = xi[:, None] * sp
+    rows = [e2_odd(a) * sp, e3_even(a)]
+    if fr is not None:
+        ft, dt = fr
+        fp, fm, dp, dm = ft[:, 0], ft[:, 1], dt[:, 0], dt[:, 1]
+        rows += [sp * (fp - fm), cp * (fp + fm), dp + dm]
+    return jnp.stack(rows)
+
+
+def _totals(xi, theta_b, e, sums):
+    """``(N, S, D)`` from the psi means ``sums`` of :func:`_psi_rows` (rows x B)."""
     # Frictionless part (PHYSICS §6.1). N in closed form: E2(a) + E2(-a) = 1 + a^2, so
     # mean(E2 cos psi) = sinc(theta_b) (1 + xi^2 sin^2 theta_b / 3) / 2.
     sin_tb = jnp.sin(theta_b)
     n0 = 0.5 * jnp.sinc(theta_b / np.pi) * (1.0 + xi * xi * sin_tb * sin_tb / 3.0)
-    rows = [e2_odd(a) * sp, e3_even(a)]
-    if friction:
-        # contacts at +psi (index 0) and -psi (index 1) in one call: a -> -a, b unchanged
-        sign = jnp.asarray([1.0, -1.0])[None, :, None]
-        ft, dt = friction_terms(
-            a[:, None, :] * sign, jnp.broadcast_to((xi_ * cp)[:, None, :], (xi.shape[0], 2) + sp.shape[1:]),
-            e_[:, None], mu[:, None, None], beta0[:, None, None], n_r
-        )
-        fp, fm, dp, dm = ft[:, 0], ft[:, 1], dt[:, 0], dt[:, 1]
-        rows += [sp * (fp - fm), cp * (fp + fm), dp + dm]
-    # every psi mean in one reduction (one kernel)
-    sums = 0.5 * jnp.einsum("kbp,p->kb", jnp.stack(rows), jnp.asarray(wt))
     big_n = (1.0 + e) * n0
     big_s = (1.0 + e) * sums[0]
     big_d = 0.5 * (1.0 - e * e) * sums[1]
-    if friction:
+    if sums.shape[0] > 2:
         big_n = big_n - sums[2]
         big_s = big_s + sums[3]
         big_d = big_d + sums[4]

@@ -50,11 +50,13 @@ N_GAUSS = 4  # Gauss-Legendre nodes per cell: quadrature error O(h**8), far belo
 
 
 def exact_primitives(r, r_in, gap, xp=jnp):
-    """Smooth exact fields ``(u_s, T, nu, u_g)`` for ``r`` near ``[r_in, r_in + gap]``: slip at
-    both walls, ``0.0126 < T < 0.02``, ``0.24 < nu < 0.40``, ``u_g - u_s = O(1e-3)`` (so that
-    the gas viscous term is comparable with the drag, whose boundary layer is ~0.3 d)."""
+    """Smooth exact fields ``(u_s, T, nu, u_g)`` for ``r`` near ``[r_in, r_in + gap]``, in
+    units of d and dU for walls at +-0.5: slips -0.15 (inner) and +0.25 (outer), so that no
+    wall condition holds by itself; ``0.012 <= T <= 0.0195``; ``0.28 < nu <= 0.40``;
+    ``u_g - u_s = O(1e-3)``, so that the gas viscous term is comparable with the drag (their
+    ratio sets a boundary layer of ~0.3 d whatever St)."""
     s = (r - r_in) / gap
-    u = 0.4 - 0.8 * s + 0.06 * xp.sin(np.pi * s)
+    u = 0.35 - 0.6 * s + 0.06 * xp.sin(np.pi * s)
     T = 0.015 * (1.0 + 0.3 * xp.cos(np.pi * s) + 0.1 * s**2)
     nu = 0.32 + 0.08 * xp.sin(np.pi * s + 0.5)
     ug = u + 0.004 * xp.cos(np.pi * s) + 0.002 * s

@@ -169,7 +169,7 @@ def test_hard_case_fails_cleanly_or_converges(cell):
         assert rep["residual_history"] and rep["dominant_equation"]
 
 
-def test_solve_scene_2d_outputs(cell):
+def test_solve_scene_2d_outputs(cell, tmp_path):
     """solve_scene_2d returns the 1D result type with 2D fields and depth-averaged profile."""
     sc, model, _, _ = cell
     res = c2.solve_scene_2d(sc)
@@ -183,3 +183,5 @@ def test_solve_scene_2d_outputs(cell):
     s = res.summary
     assert s["gmres_iterations_total"] == 0 and s["dimensions"] == 2
     assert s["balances"]["torque_imbalance_rel"] < 1e-10
+    c2.plot_fields(res, tmp_path / "fields.png")
+    assert (tmp_path / "fields.png").stat().st_size > 0

@@ -37,6 +37,8 @@ from gasgrain.solver import RESULTS
 SCENE = ("microgravity-cell", [
     "geometry.cells=24", "flow.nu_mean=0.3", "flow.stokes=100", "numerics.tol=1e-12",
     "effects.gas_dissipation=true", "effects.gas_momentum=false", "effects.bump_friction=true",
+    "material.closures=jenkins_richman", "material.dissipation=jenkins_richman",
+    "material.friction_model=first_order",
 ])
 # every scalar the scene uses, as (leaf, index into the leaf or None)
 USED = [(name, None) for name in (
@@ -45,9 +47,6 @@ USED = [(name, None) for name in (
 )] + [("k1", j) for j in range(4)] + [("log_eps_m", None)]
 REL_STEP = 1e-5
 LOOP = (0, 3, 14)  # batch members re-solved one by one (base, -e step, +mu_w step...)
-# the frictional bump average (gasgrain/walls/_collision.py, friction_terms) broadcasts
-# arrays of ranks 3 and 4, which the suite's jax_numpy_rank_promotion="raise" rejects
-_ALLOW = "allow"
 
 
 def _label(key):
@@ -108,34 +107,29 @@ def _programs(model):
 
 @pytest.fixture(scope="module")
 def grads():
-    with jax.numpy_rank_promotion(_ALLOW):
-        scene = load_scene(SCENE[0], SCENE[1])
-        model, params = model_from_scene(scene), params_from_scene(scene)
-        linearised, batched = _programs(model)
-        batch = _batch(params)
-        Yg, zg = jax.jit(lambda p: initial_guess(model, p))(params)
-        key_t, key_w = jax.random.split(jax.random.PRNGKey(0))
-        leaves, tdef = jax.tree.flatten(params)
-        keys = jax.random.split(key_t, len(leaves))
-        t = jax.tree.unflatten(tdef, [jax.random.normal(k, jnp.shape(x)) for k, x in zip(keys, leaves)])
-        w = jax.random.normal(key_w, (model.grid.n,))
+    scene = load_scene(SCENE[0], SCENE[1])
+    model, params = model_from_scene(scene), params_from_scene(scene)
+    linearised, batched = _programs(model)
+    batch = _batch(params)
+    Yg, zg = jax.jit(lambda p: initial_guess(model, p))(params)
+    key_t, key_w = jax.random.split(jax.random.PRNGKey(0))
+    leaves, tdef = jax.tree.flatten(params)
+    keys = jax.random.split(key_t, len(leaves))
+    t = jax.tree.unflatten(tdef, [jax.random.normal(k, jnp.shape(x)) for k, x in zip(keys, leaves)])
+    w = jax.random.normal(key_w, (model.grid.n,))
 
     def compile_batched():
-        with jax.numpy_rank_promotion(_ALLOW):
-            return batched.lower(batch, Yg, zg).compile()
+        return batched.lower(batch, Yg, zg).compile()
 
     def loop():
-        with jax.numpy_rank_promotion(_ALLOW):
-            member = lambda k: jax.tree.map(lambda x: x[k], batch)  # noqa: E731
-            out = [linearised(member(k), t, w) for k in LOOP]
-            return jax.block_until_ready(out)
+        member = lambda k: jax.tree.map(lambda x: x[k], batch)  # noqa: E731
+        return jax.block_until_ready([linearised(member(k), t, w) for k in LOOP])
 
     with ThreadPoolExecutor(2) as pool:  # XLA compiles release the GIL
         fut_b, fut_l = pool.submit(compile_batched), pool.submit(loop)
         run_batched, unbatched = fut_b.result(), fut_l.result()
     y0, jt, jtw, g_lin, (Y0, z0, ok0) = unbatched[0]
-    with jax.numpy_rank_promotion(_ALLOW):
-        (L, (Yb, zb, res)), g = jax.block_until_ready(run_batched(batch, Y0, z0))
+    (L, (Yb, zb, res)), g = jax.block_until_ready(run_batched(batch, Y0, z0))
     return dict(
         params=params, t=t, w=w, y0=y0, jt=jt, jtw=jtw, g_lin=g_lin, ok0=ok0,
         unbatched=unbatched, L=np.asarray(L), Yb=Yb, zb=zb, res=np.asarray(res), g=g,
@@ -163,6 +157,28 @@ def test_unused_parameter_has_zero_gradient(grads):
     # beta0 (sphere-sphere tangential restitution) is kept for future closures only
     assert float(grads["g"].beta0[0]) == 0.0
     assert float(grads["g_lin"].beta0) == 0.0
+
+
+def _base_grad(grads, name):
+    return float(getattr(jax.tree.map(lambda x: x[0], grads["g"]), name))
+
+
+def test_gradient_identities(grads):
+    """Exact relations between gradients that follow from the structure of the model."""
+    p = grads["params"]
+    g = lambda name: _base_grad(grads, name)  # noqa: E731
+    val = lambda name: float(getattr(p, name))  # noqa: E731
+    # speeds enter only as u_wall / |inner - outer| (PHYSICS.md §1: velocities by dU), so L
+    # is homogeneous of degree 0 in (inner_speed, outer_speed): Euler's identity
+    a, b = val("inner_speed") * g("inner_speed"), val("outer_speed") * g("outer_speed")
+    assert abs(a + b) <= 1e-8 * abs(a), (a, b)
+    # without gas momentum the gas enters only through Phi_v = 3 nu T rdiss_scale R_diss/tau_s,
+    # tau_s = St W (PHYSICS.md §4.1, §1): St dL/dSt = -rdiss_scale dL/drdiss_scale
+    a, b = val("stokes") * g("stokes"), val("rdiss_scale") * g("rdiss_scale")
+    assert abs(a + b) <= 1e-8 * abs(a), (a, b)
+    # Jenkins-Richman transport has no e; e and mu_f enter only through Gamma_c(e_eff),
+    # e_eff = e - (pi/2) mu_f (PHYSICS.md §3.1, §3.4 default): dL/dmu_f = -(pi/2) dL/de
+    assert abs(g("mu_f") + 0.5 * np.pi * g("e")) <= 1e-8 * abs(g("mu_f")), (g("mu_f"), g("e"))
 
 
 def _dot(a, b):

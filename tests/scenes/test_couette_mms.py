@@ -47,15 +47,14 @@ OVERRIDES = (
 EQUATIONS = ("solids momentum", "fluctuation energy", "radial balance", "gas momentum")
 FIELDS = ("u_s", "T", "nu", "u_g", "Lambda")
 
-# The frictional bump average (gasgrain/walls/_collision.py, friction_terms) multiplies
-# arrays of ranks 3 and 4, which the suite's jax_numpy_rank_promotion="raise" rejects;
-# the broadcast itself is the intended one, so the frictional traces allow it.
-_ALLOW = "allow"
 
 
-def _perturbation(shape, scale=1e-2):
-    k = np.arange(np.prod(shape)).reshape(shape)
-    return scale * np.sin(1.3 * k + 0.2)
+def _perturbation(model, scale=1e-2):
+    """A smooth perturbation of every unknown (a rough one would cost the fine grids many
+    damped Newton steps: its diffusion residual grows like 1/h**2)."""
+    g = model.grid
+    s = (g.centres - g.r_inner) / g.gap
+    return scale * np.sin(2.0 * np.pi * s[:, None] + 1.0 + np.arange(model.n_fields)[None, :])
 
 
 def _run_one(model, params, S, Y_exact, z_exact):
@@ -69,10 +68,8 @@ def _run_one(model, params, S, Y_exact, z_exact):
                                max_steps=30, linear_solver="dense")
         return sol, fn_mms(Ye, ze, (params, S))[0], fn(Ye, ze, params)[0]
 
-    with jax.numpy_rank_promotion(_ALLOW):
-        Y0 = Y_exact + _perturbation(Y_exact.shape)
-        sol, F_mms, F_raw = run(Y0, z_exact + 1e-2, params, S, Y_exact, z_exact)
-        jax.block_until_ready(sol.Y)
+    Y0 = Y_exact + _perturbation(model)
+    sol, F_mms, F_raw = jax.block_until_ready(run(Y0, z_exact + 1e-2, params, S, Y_exact, z_exact))
     return dict(
         ok=bool(sol.result == RESULTS.successful), steps=int(sol.steps),
         err=_mms.primitive_errors(model, sol.Y, sol.z, Y_exact, z_exact),
@@ -82,12 +79,11 @@ def _run_one(model, params, S, Y_exact, z_exact):
 
 @pytest.fixture(scope="module")
 def study():
-    with jax.numpy_rank_promotion(_ALLOW):
-        scenes = [load_scene("microgravity-cell", [f"geometry.cells={n}", *OVERRIDES]) for n in CELLS]
-        models = [model_from_scene(sc) for sc in scenes]
-        params = params_from_scene(scenes[0])
-        params = eqx.tree_at(lambda p: p.nu_mean, params, jnp.asarray(_mms.exact_mean_nu(models[0])))
-        man = _mms.manufactured(models, params)
+    scenes = [load_scene("microgravity-cell", [f"geometry.cells={n}", *OVERRIDES]) for n in CELLS]
+    models = [model_from_scene(sc) for sc in scenes]
+    params = params_from_scene(scenes[0])
+    params = eqx.tree_at(lambda p: p.nu_mean, params, jnp.asarray(_mms.exact_mean_nu(models[0])))
+    man = _mms.manufactured(models, params)
     # XLA compiles release the GIL: two grids at a time on the two cores, largest first
     order = np.argsort(CELLS)[::-1]
     with ThreadPoolExecutor(2) as pool:

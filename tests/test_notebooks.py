@@ -1,0 +1,65 @@
+"""Execute the notebooks (without jupyter) and check they are committed with outputs stripped.
+
+Each notebook runs in its own subprocess: its code cells are exec()-ed in order in one
+namespace, from the repository root, under a timeout. The subprocesses share a JAX persistent
+compilation cache (a session temporary folder), so notebooks built on the same small model
+compile it once.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("0[1-4]_*.ipynb"))
+TIMEOUT_S = 240
+
+_RUNNER = r"""
+import json, sys
+nb = json.load(open(sys.argv[1], encoding="utf-8"))
+ns = {"__name__": "__main__"}
+for k, cell in enumerate(nb["cells"]):
+    if cell["cell_type"] != "code":
+        continue
+    src = "".join(cell["source"])
+    try:
+        exec(compile(src, f"{sys.argv[1]}[cell {k}]", "exec"), ns)
+    except Exception:
+        print(f"error in code cell {k}:\n{src}", file=sys.stderr)
+        raise
+"""
+
+
+@pytest.fixture(scope="session")
+def jax_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("jax-cache")
+
+
+def test_notebooks_exist():
+    assert [p.name[:2] for p in NOTEBOOKS] == ["01", "02", "03", "04"]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_is_stripped(path):
+    nb = json.loads(path.read_text(encoding="utf-8"))
+    for cell in nb["cells"]:
+        if cell["cell_type"] == "code":
+            assert cell.get("outputs", []) == [] and cell.get("execution_count") is None
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_executes(path, jax_cache):
+    env = dict(os.environ)
+    env.update(MPLBACKEND="Agg", JAX_COMPILATION_CACHE_DIR=str(jax_cache),
+               JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="1")
+    if "--xla_backend_optimization_level" not in env.get("XLA_FLAGS", ""):
+        env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") +
+                            " --xla_backend_optimization_level=0").strip()
+    proc = subprocess.run([sys.executable, "-c", _RUNNER, str(path)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert proc.returncode == 0, proc.stderr[-4000:]
