@@ -38,7 +38,10 @@ from inference import fit, forward, measured
 from inference.parameters import set_values, stack_params
 
 
-NAMES8 = ("rdiss_scale", "e", "e_w", "k1_0", "k1_1", "k1_2", "k1_3", "log_eps_m")
+# nu_mean comes first: jax's transpose of custom_linear_solve (used by the implicit reverse mode
+# of gasgrain.solver.implicit) asserts when a right-hand-side block does not depend on the
+# differentiated input; the global (mean solid fraction) block depends only on nu_mean.
+NAMES8 = ("nu_mean", "rdiss_scale", "e", "e_w", "k1_0", "k1_1", "k1_2", "log_eps_m")
 
 
 def _median_time(fn, repeats):
@@ -154,8 +157,10 @@ def main():
         err = float(np.max(np.abs(g - gf)) / np.max(np.abs(gf)))
         rows.append(f"| {p} | {1e3 * t_g:.2f} | {1e3 * t_f:.2f} | {t_f / t_g:.1f} | "
                     f"{err:.1e} |")
-    lines += rows + ["", "The adjoint costs one solve plus one transposed solve whatever p; "
-                     "finite differences cost 2p solves, so their ratio grows like p.\n"]
+    lines += rows + ["", f"Parameters in order: {', '.join(NAMES8)}. The adjoint costs one "
+                     "solve plus one transposed solve whatever p; finite differences cost 2p "
+                     "solves, so their ratio grows like p. (Reverse mode needs nu_mean among the "
+                     "differentiated parameters: see the note at NAMES8.)\n"]
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -164,10 +164,14 @@ def _validity_warnings(model, params, prof, wall) -> list[str]:
     packing = float(model.kt.packing)
     if nu.max() > 0.95 * packing:
         where = float(np.asarray(prof["r_over_d"])[int(np.argmax(nu))])
+        hint = (
+            "" if model.kt.radial != "carnahan_starling"
+            else " (a g0 that diverges at packing, material.g0 = \"torquato\", keeps nu below it)"
+        )
         out.append(
-            f"nu reaches {nu.max():.3f} at r/d = {where:.2f}, at or beyond random close packing"
-            f" ({packing}): the kinetic theory predicts a jammed layer there and is outside its"
-            " range (a g0 that diverges at packing, material.g0 = \"torquato\", keeps nu below it)"
+            f"nu reaches {nu.max():.3f} at r/d = {where:.2f}, within 5% of random close packing"
+            f" ({packing}) or beyond: a dense, nearly jammed layer where kinetic theory is"
+            f" stretched{hint}"
         )
     if model.effects.gas_dissipation and float(params.stokes) < 1.0:
         out.append("St < 1: Sangani et al. (1996) assume St >~ 1 (PHYSICS.md §4.1)")
@@ -219,8 +223,10 @@ def _failure_report(model, params, sol, fn) -> dict:
 
 def solve_scene(scene, progress: bool = False) -> CouetteResult:
     """Solve a 1D Couette scene; see :class:`CouetteResult` and the README for outputs."""
-    if getattr(scene.geometry, "dimensions", 1) != 1:
-        raise NotImplementedError("2D cells are not available yet: set geometry.dimensions = 1")
+    if getattr(scene.geometry, "dimensions", 1) == 2:
+        from .couette2d import solve_scene_2d
+
+        return solve_scene_2d(scene, progress=progress)
     if scene.numerics.precision != "float64":
         raise NotImplementedError(
             "numerics.precision = float32 is available only in the benchmarks so far"

@@ -228,7 +228,7 @@ def friction_sums(a, b, c1, alpha, n_r, tangents=None):
             + k_d * r * t_ru1 + (k_d * tr + (1.0 - 3.5 * al) * r * tal) * r * u1
         )
         rows = jnp.broadcast_arrays(*rows, t_d1 * mt + d1 * t_mt, t_d0 * diss + d0 * t_diss)
-    sums = jnp.einsum("k...r,r->k...", jnp.stack(rows), jnp.asarray(w_r))
+    sums = jnp.sum(jnp.stack(rows) * jnp.asarray(w_r), axis=-1)
     out = span[None, ..., 0] * sums
     if tangents is None:
         return out[0], out[1]
@@ -266,8 +266,7 @@ def elementwise_jvp(fn, fn_jvp):
 
         n = len(live)
         eye = jnp.eye(n, dtype=primals[0].dtype)
-        reps = [jnp.broadcast_to(x, (n,) + x.shape) for x in primals]
-        out, jac = jax.vmap(along)(eye, *reps)  # each jac: (n, B); values repeated
+        out, jac = jax.vmap(along, in_axes=(0,) + (None,) * len(primals))(eye, *primals)
         tan_t = jnp.stack([tangents[k] for k in live])
         tan_out = jnp.einsum("onb,nb->ob", jnp.stack(jac), tan_t)  # one kernel
         return tuple(o[0] for o in out), tuple(tan_out)

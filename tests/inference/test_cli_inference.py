@@ -34,8 +34,10 @@ def test_synth_writes_the_fit_format_labelled_simulated(synth_file):
 
     d = read_profile_csv(synth_file)
     assert len(d) == 16 and d.simulated
-    np.testing.assert_allclose(d.sigma / 0.02, d.sigma / 0.02)  # finite, positive
+    # sigma = 0.02 * true profile, and the noisy values scatter around it by ~sigma
     assert np.all(d.sigma > 0)
+    pull = (d.sqrtT_over_dU - d.sigma / 0.02) / d.sigma
+    assert np.all(np.abs(pull) < 5) and 0.3 < np.std(pull) < 2.0
 
 
 def test_fit_contract(synth_file, tmp_path, capsys):

@@ -96,7 +96,8 @@ def _fluxes(model, params):
         return _state(model, params, x).mu[0] * _strain(model, field("u_s"), x)
 
     def q(x):
-        return -_state(model, params, x).kappa[0] * jax.grad(lambda y: _state(model, params, y).T[0])(x)
+        dT = jax.grad(lambda y: _state(model, params, y).T[0])(x)
+        return -_state(model, params, x).kappa[0] * dT
 
     def tau(x):
         nu = _state(model, params, x).nu

@@ -13,7 +13,9 @@ solver tolerance 1e-12. Profile functional ``L(params) = sum_i (sqrtT_over_dU)_i
   ``jax.grad`` does) agree: the dot-product test ``<w, J t> = <J^T w, t>`` on the whole
   profile map, and ``<grad L, t>`` equals the forward directional derivative.
 - ``jax.vmap`` of the steady state (and of its gradient) over a batch of parameters equals
-  a loop of unbatched solves.
+  a loop of unbatched (cold-started) solves.
+- Exact identities between gradients that the model's structure implies (speeds enter only
+  relative to dU; the gas only through R_diss/St; e and mu_f only through e_eff).
 
 Compile time dominates: two programs (the unbatched linearisation, the batched value and
 gradient), compiled at the same time on the two cores.
@@ -46,7 +48,7 @@ USED = [(name, None) for name in (
     "outer_speed", "rdiss_scale",
 )] + [("k1", j) for j in range(4)] + [("log_eps_m", None)]
 REL_STEP = 1e-5
-LOOP = (0, 3, 14)  # batch members re-solved one by one (base, -e step, +mu_w step...)
+LOOP = (0, 3, 14)  # batch members re-solved one by one: base, mu_f - h, stokes + h
 
 
 def _label(key):
@@ -200,5 +202,6 @@ def test_vmap_equals_loop(grads):
         np.testing.assert_allclose(grads["Yb"][k], Y, rtol=1e-9, atol=1e-11)
         np.testing.assert_allclose(grads["zb"][k], z, rtol=1e-9, atol=1e-11)
         np.testing.assert_allclose(grads["L"][k], float(jnp.sum(y**2)), rtol=1e-10)
-        for a, b in zip(jax.tree.leaves(jax.tree.map(lambda x: x[k], grads["g"])), jax.tree.leaves(g_lin)):
+        g_k = jax.tree.map(lambda x: x[k], grads["g"])
+        for a, b in zip(jax.tree.leaves(g_k), jax.tree.leaves(g_lin)):
             np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-14)
