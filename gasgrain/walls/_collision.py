@@ -228,12 +228,21 @@ def friction_sums(a, b, c1, alpha, n_r, tangents=None):
             + k_d * r * t_ru1 + (k_d * tr + (1.0 - 3.5 * al) * r * tal) * r * u1
         )
         rows = jnp.broadcast_arrays(*rows, t_d1 * mt + d1 * t_mt, t_d0 * diss + d0 * t_diss)
-    sums = jnp.sum(jnp.stack(rows) * jnp.asarray(w_r), axis=-1)
+    w_r = jnp.asarray(w_r).reshape((1,) * t.ndim + (-1,))  # (stack, ..., node)
+    sums = jnp.sum(jnp.stack(rows) * w_r, axis=-1)
     out = span[None, ..., 0] * sums
     if tangents is None:
         return out[0], out[1]
     t_out = out[2:] + (span_b * tb)[None, ..., 0] * sums[:2]
     return (out[0], out[1]), (t_out[0], t_out[1])
+
+
+# Compile time against run time of the derivative pass (Couette call pattern, 2 faces, 2 loaded
+# cores; XLA compile CPU time of value + jacfwd + vjp + linearize/vmap, and one jacfwd call):
+# True: 4.3 s, 8 ms (primal and tangent ops share shapes and kernels, the node-level values
+# are recomputed per direction); False: 6.3 s, 1.1 ms. Before this module's rewrite: 17.8 s,
+# 2.4 ms.
+_BATCH_VALUES = True
 
 
 def elementwise_jvp(fn, fn_jvp):
@@ -266,7 +275,11 @@ def elementwise_jvp(fn, fn_jvp):
 
         n = len(live)
         eye = jnp.eye(n, dtype=primals[0].dtype)
-        out, jac = jax.vmap(along, in_axes=(0,) + (None,) * len(primals))(eye, *primals)
+        if _BATCH_VALUES:  # values batched with the tangents (computed n times)
+            reps = [jnp.broadcast_to(x, (n,) + x.shape) for x in primals]
+            out, jac = jax.vmap(along)(eye, *reps)  # each jac: (n, B)
+        else:
+            out, jac = jax.vmap(along, in_axes=(0,) + (None,) * len(primals))(eye, *primals)
         tan_t = jnp.stack([tangents[k] for k in live])
         tan_out = jnp.einsum("onb,nb->ob", jnp.stack(jac), tan_t)  # one kernel
         return tuple(o[0] for o in out), tuple(tan_out)
