@@ -379,14 +379,22 @@ def run(cfg, overrides, float32=True):
             handle[0].wait()
             handle[1].cleanup()
         raise
+    f32_error = None
     if float32 and cfg["f32"]:
-        f32 = finish_f32(handle or launch())
+        try:
+            f32 = finish_f32(handle or launch())
+        except RuntimeError as exc:  # keep the float64 results of a long run
+            if cfg["name"] == "quick":
+                raise
+            f32_error = str(exc)
+            progress(f"float32 part skipped: {exc}")
         for r in f32:
             r.update(errors(r, ref))
     for r in rows + [ref] + f32:
         r.pop("profile", None)
     return dict(info=info, overrides=list(overrides), cfg=cfg, rows=rows, ref=ref, dense=dense,
-                hybr=hybr, grad=grad, f32=f32, wall_s=time.perf_counter() - t_start,
+                hybr=hybr, grad=grad, f32=f32, f32_error=f32_error,
+                wall_s=time.perf_counter() - t_start,
                 load_end=tuple(round(x, 2) for x in os.getloadavg()))
 
 
@@ -495,6 +503,8 @@ def report(res) -> str:
         [(r["n"], dt, ms(r["cold"]), r["steps"], fmt(r["fnorm"], ".1e"),
           fmt(r["err_profile"], ".2e"), fmt(r["err_mean"], ".2e"), fmt(r["err_torque"], ".2e"))
          for dt, rs in (("float64", res["rows"]), ("float32", res["f32"])) for r in rs])
+    if res.get("f32_error"):
+        lines += ["", f"The float32 part failed: {res['f32_error']} (see the log)."]
     lines += ["", "Errors are relative: max over 129 common points of |sqrtT - sqrtT_ref| / "
               "max sqrtT_ref (linear interpolation of cell values), and |X / X_ref - 1| for the "
               "volume-mean sqrtT and the inner-wall torque 2 pi r_i^2 sigma(r_i).", "",

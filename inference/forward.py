@@ -211,9 +211,10 @@ def evaluate_batch(model, params_batch, *, column: str = "sqrtT_over_dU",
     fn = _cold_fn(model, column, backend, c)
     pieces = []
     starts = list(range(0, n, c))
+    host = jax.tree.map(np.asarray, params_batch)  # slice on the host: no eager device ops
     for s in progress_bar(starts, desc="batched solves", disable=not progress):
         idx = np.minimum(np.arange(s, s + c), n - 1)
-        part = jax.tree.map(lambda a: jnp.asarray(a)[idx], params_batch)
+        part = jax.tree.map(lambda a: a[idx], host)
         if shard:
             part = sharding.shard_batch(part)
         res = sharding.gather(fn(part))

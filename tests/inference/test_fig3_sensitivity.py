@@ -114,6 +114,7 @@ _SHARDED = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_sharded_sweep_equals_unsharded(cell, tmp_path):
     """The sweep in a 4-device process (batch axis sharded) = this process's (one device)."""
     model, params = cell

@@ -127,6 +127,7 @@ def test_optax_lbfgs_and_adam_agree_with_lm(cell, truth):
                                + 1e-4)
 
 
+@pytest.mark.slow
 def test_handwritten_lm_agrees_with_optimistix(cell, truth):
     model, params = cell
     data = _data(cell, 4)

@@ -16,6 +16,12 @@ Checks, on 12, 24, 48 and 96 cells (one model per grid, compiled once, two at a 
   interior equation and every wall row, and O(h^3) in the radial-balance rows (integrated
   between centres), so a first-order defect would be located to its row;
 - the sources are not trivial: without them the exact state leaves an O(1) residual.
+
+``solve_structured`` runs with ``linear_solver="dense"`` here: the root does not depend on
+the linear solver, and the dense Jacobian (one batched JVP) compiles about twice as fast as
+the coloured structured one, which ``test_couette_gradients.py`` exercises. The planar
+geometry (weights 1, strain ``du/dx``) is not covered: it is the annulus with the metric
+factors removed.
 """
 
 from concurrent.futures import ThreadPoolExecutor
@@ -48,7 +54,6 @@ EQUATIONS = ("solids momentum", "fluctuation energy", "radial balance", "gas mom
 FIELDS = ("u_s", "T", "nu", "u_g", "Lambda")
 
 
-
 def _perturbation(model, scale=1e-2):
     """A smooth perturbation of every unknown (a rough one would cost the fine grids many
     damped Newton steps: its diffusion residual grows like 1/h**2)."""
@@ -66,14 +71,17 @@ def _run_one(model, params, S, Y_exact, z_exact):
     def run(Y0, z0, params, S, Ye, ze):
         sol = solve_structured(fn_mms, Y0, z0, (params, S), rtol=1e-12, atol=1e-12,
                                max_steps=30, linear_solver="dense")
-        return sol, fn_mms(Ye, ze, (params, S))[0], fn(Ye, ze, params)[0]
+        return sol, fn_mms(Ye, ze, (params, S)), fn(Ye, ze, params)[0]
 
     Y0 = Y_exact + _perturbation(model)
-    sol, F_mms, F_raw = jax.block_until_ready(run(Y0, z_exact + 1e-2, params, S, Y_exact, z_exact))
+    sol, (F_mms, F_glob), F_raw = jax.block_until_ready(
+        run(Y0, z_exact + 1e-2, params, S, Y_exact, z_exact)
+    )
     return dict(
         ok=bool(sol.result == RESULTS.successful), steps=int(sol.steps),
         err=_mms.primitive_errors(model, sol.Y, sol.z, Y_exact, z_exact),
-        trunc=np.asarray(F_mms), raw=np.asarray(F_raw),
+        trunc=np.asarray(F_mms), trunc_glob=float(np.abs(np.asarray(F_glob)).max()),
+        raw=np.asarray(F_raw),
     )
 
 
@@ -89,7 +97,7 @@ def study():
     with ThreadPoolExecutor(2) as pool:
         futures = {k: pool.submit(_run_one, models[k], params, *man[k]) for k in order}
         runs = [futures[k].result() for k in range(len(CELLS))]
-    return dict(models=models, params=params, runs=runs, sources=[m[0] for m in man])
+    return dict(models=models, params=params, runs=runs)
 
 
 def test_model_has_every_effect(study):
@@ -128,6 +136,13 @@ def test_wall_row_truncation_error_order(study, j, row):
     errs = [abs(run["trunc"][row, j]) for run in study["runs"]]
     order = _mms.observed_order(CELLS, errs)
     assert order >= 1.9, (EQUATIONS[j], row, order, errs)
+
+
+def test_mean_solid_fraction_truncation_error_order(study):
+    # discrete volume mean of nu* at the centres vs its exact integral mean (= nu_mean)
+    errs = [run["trunc_glob"] for run in study["runs"]]
+    order = _mms.observed_order(CELLS, errs)
+    assert order >= 1.9, (order, errs)
 
 
 def test_radial_row_at_inner_ghost_is_exact(study):
