@@ -38,8 +38,9 @@ def _load(name):
 def _snapshot(folder: Path):
     if not folder.exists():
         return {}
+    # only this benchmark's outputs: other benchmarks may write theirs meanwhile
     return {p.name: (p.stat().st_mtime_ns, hashlib.sha1(p.read_bytes()).hexdigest())
-            for p in sorted(folder.iterdir()) if p.is_file()}
+            for p in sorted(folder.glob("couette_1d*")) if p.is_file()}
 
 
 # --------------------------------------------------------------------------- _common helpers

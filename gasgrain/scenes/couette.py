@@ -38,8 +38,11 @@ PTC_DT0_WARM = 1e3  # warm starts: essentially Newton, the pseudo-time shift onl
 def _solver_kwargs(model: CouetteModel):
     """Newton settings: scaled max-norm tolerances and pseudo-transient continuation (SER),
     which behaves as plain Newton once the residual has fallen (quadratic end game)."""
+    # the scaled residual cannot fall below ~3 eps n**2 (round-off of the flux differences),
+    # so the tolerance is floored there: 4e-9 at n = 2048, below 1e-10 for n < 300
+    tol = max(model.tol, 1e-15 * model.grid.n**2)
     return dict(
-        rtol=model.tol, atol=model.tol, max_steps=model.max_steps,
+        rtol=tol, atol=tol, max_steps=model.max_steps,
         ptc_dt0=PTC_DT0, ptc_mask=ptc_mask(model),
     )
 
