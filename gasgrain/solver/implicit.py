@@ -79,18 +79,29 @@ def implicit_root(
         lu = factor_bordered(jac)
         _, (dF_loc, dF_glob) = jax.jvp(lambda d: f(Y_, z_, d), (dyn,), (ddyn,))
 
+        # One flat right-hand side: JAX's transpose of custom_linear_solve needs every block
+        # of b to depend on the tangent, and -dF_glob is constant when the global equation
+        # does not involve the differentiated parameters.
+        nm = dF_loc.size
+        shape = dF_loc.shape
+
+        def split(v):
+            return v[:nm].reshape(shape), v[nm:]
+
+        def flat(a, b):
+            return jnp.concatenate([a.ravel(), b])
+
         def matvec(x):
-            return jac.mv(*x)
+            return flat(*jac.mv(*split(x)))
 
         def solve(_matvec, b):
-            return lu.solve(*b)
+            return flat(*lu.solve(*split(b)))
 
         def transpose_solve(_vecmat, b):
-            return lu.solve_transpose(*b)
+            return flat(*lu.solve_transpose(*split(b)))
 
-        dY, dz = jax.lax.custom_linear_solve(
-            matvec, (-dF_loc, -dF_glob), solve, transpose_solve
-        )
+        d = jax.lax.custom_linear_solve(matvec, -flat(dF_loc, dF_glob), solve, transpose_solve)
+        dY, dz = split(d)
         return (Y_, z_), (dY.astype(Y_.dtype), dz.astype(z_.dtype))
 
     return root(Y, z, dynamic)

@@ -104,3 +104,24 @@ def test_jit_vmap_grad_equals_loop(derivs):
         assert float(vals[i]) == pytest.approx(float(val), rel=1e-12)
         for k in base:
             assert float(grads[k][i]) == pytest.approx(float(grad[k]), rel=1e-9, abs=1e-12), k
+
+
+def test_grad_when_global_equation_does_not_depend_on_the_parameter():
+    # regression: the transposed custom_linear_solve needs every right-hand-side block to
+    # depend on the tangent; here F_glob does not involve the differentiated parameter
+    import jax
+    import jax.numpy as jnp
+
+    from gasgrain.solver import steady_state
+
+    def fn(Y, z, a):
+        return Y**3 + Y - a * (1.0 + z[0]), jnp.mean(Y)[None] - 0.5
+
+    def loss(a):
+        (Y, z), _ = steady_state(fn, jnp.ones((5, 1)), jnp.zeros(1), a)
+        return jnp.sum(Y**2) + z[0]
+
+    g = jax.grad(loss)(2.0)
+    h = 1e-6
+    fd = (loss(2.0 + h) - loss(2.0 - h)) / (2 * h)
+    assert jnp.isfinite(g) and abs(g - fd) < 1e-6 * max(1.0, abs(fd))
