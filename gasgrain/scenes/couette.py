@@ -35,34 +35,41 @@ PTC_DT0 = 0.1  # pseudo time step of a cold start (scaled residual units)
 PTC_DT0_WARM = 1e3  # warm starts: essentially Newton, the pseudo-time shift only as a safeguard
 
 
+def solver_settings(tol: float, max_steps: int, n_cells: int, mask):
+    """Newton settings shared by the 1D and 2D cells: scaled max-norm tolerances and
+    pseudo-transient continuation (SER), which behaves as plain Newton once the residual has
+    fallen (quadratic end game).
+
+    The scaled residual cannot fall below ~3 eps n**2 (round-off of the flux differences
+    across ``n_cells``), so the tolerance is floored there: 4e-9 at n = 2048, below 1e-10
+    for n < 300.
+    """
+    tol = max(tol, 1e-15 * n_cells**2)
+    return dict(rtol=tol, atol=tol, max_steps=max_steps, ptc_dt0=PTC_DT0, ptc_mask=mask)
+
+
 def _solver_kwargs(model: CouetteModel):
-    """Newton settings: scaled max-norm tolerances and pseudo-transient continuation (SER),
-    which behaves as plain Newton once the residual has fallen (quadratic end game)."""
-    # the scaled residual cannot fall below ~3 eps n**2 (round-off of the flux differences),
-    # so the tolerance is floored there: 4e-9 at n = 2048, below 1e-10 for n < 300
-    tol = max(model.tol, 1e-15 * model.grid.n**2)
-    return dict(
-        rtol=tol, atol=tol, max_steps=model.max_steps,
-        ptc_dt0=PTC_DT0, ptc_mask=ptc_mask(model),
-    )
+    return solver_settings(model.tol, model.max_steps, model.grid.n, ptc_mask(model))
+
+
+def build_solver(fn, guess_fn, kw):
+    """``(fn, run, guess)``: jitted solve ``run(params, Y0, z0, dt0)`` (the pseudo time step
+    is traced, so cold and warm starts share one executable) and jitted initial guess."""
+
+    @jax.jit
+    def run(params, Y0, z0, dt0):
+        return _solver.solve_structured(fn, Y0, z0, params, **{**kw, "ptc_dt0": dt0})
+
+    return fn, run, jax.jit(guess_fn)
 
 
 @functools.lru_cache(maxsize=32)
 def _compiled(model: CouetteModel):
     """Jitted residual, solver and initial guess of one model structure (cached on
     :attr:`CouetteModel.key`; parameters and the pseudo time step are traced)."""
-    fn = make_residual(model)
-    kw = _solver_kwargs(model)
-
-    @jax.jit
-    def run(params, Y0, z0, dt0):
-        return _solver.solve_structured(fn, Y0, z0, params, **{**kw, "ptc_dt0": dt0})
-
-    @jax.jit
-    def guess(params):
-        return initial_guess(model, params)
-
-    return fn, run, guess
+    return build_solver(
+        make_residual(model), lambda params: initial_guess(model, params), _solver_kwargs(model)
+    )
 
 
 def _ok(sol) -> bool:

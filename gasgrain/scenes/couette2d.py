@@ -31,7 +31,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import solver as _solver
-from .couette import CouetteResult, PTC_DT0, PTC_DT0_WARM, _validity_warnings
+from .couette import (
+    PTC_DT0,
+    PTC_DT0_WARM,
+    CouetteResult,
+    _ok,
+    _validity_warnings,
+    build_solver,
+    solver_settings,
+)
 from .couette2d_balances import balances
 from .couette2d_model import (
     Couette2DModel, Couette2DParams, model2d_from_scene, params2d_from_scene,
@@ -47,29 +55,15 @@ __all__ = [
 
 def _solver_kwargs(model: Couette2DModel):
     b = model.base
-    return dict(rtol=b.tol, atol=b.tol, max_steps=b.max_steps, ptc_dt0=PTC_DT0,
-                ptc_mask=ptc_mask(model))
+    return solver_settings(b.tol, b.max_steps, max(b.grid.n, model.nz), ptc_mask(model))
 
 
 @functools.lru_cache(maxsize=16)
 def _compiled(model: Couette2DModel):
     """Jitted residual, solver and guess of one 2D model structure (params traced)."""
-    fn = make_residual(model)
-    kw = _solver_kwargs(model)
-
-    @jax.jit
-    def run(params, Y0, z0, dt0):
-        return _solver.solve_structured(fn, Y0, z0, params, **{**kw, "ptc_dt0": dt0})
-
-    @jax.jit
-    def guess(params):
-        return initial_guess(model, params)
-
-    return fn, run, guess
-
-
-def _ok(sol) -> bool:
-    return bool(sol.result == _solver.RESULTS.successful)
+    return build_solver(
+        make_residual(model), lambda params: initial_guess(model, params), _solver_kwargs(model)
+    )
 
 
 def solve_couette2d(model: Couette2DModel, params: Couette2DParams, Y0=None, z0=None):
