@@ -10,13 +10,22 @@ Entry points (mirroring :mod:`couette` for the 1D cell):
 - :func:`solve_scene_2d` — scene in, :class:`~gasgrain.scenes.couette.CouetteResult` out
   (``gasgrain solve`` calls it when ``geometry.dimensions == 2``).
 
-Linear algebra. Each radial column (all z cells and ``ln p``) is one block of ``M = m (nz+2)
-+ 1`` unknowns, so the Newton Jacobian is bordered block-tridiagonal across r with dense
-z-blocks. It is assembled exactly by ``3 M + 2`` coloured products and factorised by block
-Thomas (``gasgrain.solver``): ``O(3 M)`` residual evaluations and ``O(nr M**3)`` flops per
-step. This is the "exact block-tridiagonal factorisation across r of dense z-blocks" option of
-issue 4; no Krylov iterations are made (``gmres_iterations_total`` = 0). The implicit
-derivatives use the same factorisation (and its transpose for reverse mode).
+Default guess. The 1D radial cell of the same scene (same radial grid and closures, no side
+walls) is solved first — it costs a few per cent of one 2D solve — and extended uniformly in z;
+the 2D Newton then starts as plain Newton (large pseudo time step) and only has to build the
+side-wall layers (about 6 steps at the Fig. 2 conditions instead of about 20 from the shear
+estimate). If the 1D solve or that start fails, the cold start from the shear estimate with
+pseudo-transient continuation is used.
+
+Linear algebra: Newton–Krylov. Each radial column (all z cells and ``ln p``) is one block of
+``M = m (nz+2) + 1`` unknowns, so the Jacobian is bordered block-tridiagonal across r with
+sparse z-blocks. Its product with a vector is a JVP of the residual (matrix free); GMRES is
+right-preconditioned by the exact block-tridiagonal factorisation across r of the (dense)
+z-blocks at an earlier iterate, refreshed only when GMRES needs more than a few iterations or
+Newton stalls (:mod:`gasgrain.solver.newton`, ``linear_solver="krylov"``). An assembly costs
+``3 (3 m + 1)`` coloured JVPs plus 3 VJPs whatever the grid
+(:meth:`Couette2DModel.jacobian_pattern`) and ``O(nr M**3)`` flops to factorise. The implicit
+derivatives use one exact factorisation at the root (and its transpose for reverse mode).
 """
 
 from __future__ import annotations
@@ -31,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import solver as _solver
+from . import couette as _couette1d
 from .couette import (
     PTC_DT0,
     PTC_DT0_WARM,
@@ -55,7 +65,8 @@ __all__ = [
 
 def _solver_kwargs(model: Couette2DModel):
     b = model.base
-    return solver_settings(b.tol, b.max_steps, max(b.grid.n, model.nz), ptc_mask(model))
+    kw = solver_settings(b.tol, b.max_steps, max(b.grid.n, model.nz), ptc_mask(model))
+    return dict(kw, linear_solver="krylov", pattern=model.jacobian_pattern())
 
 
 @functools.lru_cache(maxsize=16)
@@ -67,41 +78,73 @@ def _compiled(model: Couette2DModel):
 
 
 def solve_couette2d(model: Couette2DModel, params: Couette2DParams, Y0=None, z0=None):
-    """Newton with pseudo-transient continuation from the z-uniform shear-state guess, or from
-    a converged neighbour ``Y0, z0`` (warm start, essentially plain Newton)."""
+    """Newton–Krylov from the default guess (the 1D steady profile extended in z; module
+    docstring), or from a converged neighbour ``Y0, z0`` (warm start, essentially plain
+    Newton). Returns the 2D solver record; :func:`solve_couette2d_with_guess` also says which
+    guess was used."""
+    return solve_couette2d_with_guess(model, params, Y0, z0)[0]
+
+
+def solve_couette2d_with_guess(model: Couette2DModel, params: Couette2DParams, Y0=None,
+                               z0=None):
+    """``(solution, guess_info)``: :func:`solve_couette2d` and a dict ``guess`` ("given",
+    "1d", "shear") with ``newton_iterations_1d`` for the 1D guess."""
     fn, run, guess = _compiled(model)
-    if Y0 is None:
-        Y0, z0 = guess(params)
-        return run(params, Y0, z0, jnp.asarray(PTC_DT0))
-    return run(params, Y0, z0, jnp.asarray(PTC_DT0_WARM))
+    if Y0 is not None:
+        return run(params, Y0, z0, jnp.asarray(PTC_DT0_WARM)), dict(guess="given")
+    sol1 = _couette1d.solve_couette(model.base, params.base)
+    info = dict(guess="1d", newton_iterations_1d=int(sol1.steps))
+    if _ok(sol1):
+        Y0, z0 = _from_1d(model, params, sol1.Y, sol1.z)
+        sol = run(params, Y0, z0, jnp.asarray(PTC_DT0_WARM))
+        if _ok(sol):
+            return sol, info
+        info["warm_start_failed"] = True
+    Y0, z0 = guess(params)
+    return run(params, Y0, z0, jnp.asarray(PTC_DT0)), dict(info, guess="shear")
 
 
-def solve_robust_2d(model: Couette2DModel, params: Couette2DParams, n_steps=8):
+@functools.partial(jax.jit, static_argnums=0)
+def _from_1d(model, params, Y1, z1):
+    return initial_guess(model, params, Y1, z1)
+
+
+def solve_robust_2d(model: Couette2DModel, params: Couette2DParams, n_steps=8,
+                    with_info=False):
     """:func:`solve_couette2d`; if it fails and the cell has gas, continuation in St from the
-    nearly dry cell (St = 1e4) to the target. Returns ``(solution, stokes_path)``."""
+    nearly dry cell (St = 1e4) to the target. Returns ``(solution, stokes_path)`` (plus the
+    guess record of :func:`solve_couette2d_with_guess` if ``with_info``)."""
     import equinox as eqx
 
-    sol = solve_couette2d(model, params)
+    sol, info = solve_couette2d_with_guess(model, params)
     ef = model.base.effects
     if _ok(sol) or ef.dry or float(params.base.stokes) >= 1e4:
-        return sol, []
+        return (sol, [], info) if with_info else (sol, [])
     path, Y, z = [], None, None
     for St in np.geomspace(1e4, float(params.base.stokes), n_steps):
         p = eqx.tree_at(lambda q: q.base.stokes, params, jnp.asarray(St, jnp.float64))
         sol = solve_couette2d(model, p, Y, z)
         path.append(float(St))
         if not _ok(sol):
-            return sol, path
+            break
         Y, z = sol.Y, sol.z
-    return sol, path
+    return (sol, path, info) if with_info else (sol, path)
 
 
 def steady_state_with_info(model: Couette2DModel, params: Couette2DParams, Y0=None, z0=None):
-    """``((Y, z), info)``, differentiable in ``params`` by the implicit function theorem."""
+    """``((Y, z), info)``, differentiable in ``params`` by the implicit function theorem
+    (jittable: the default guess is the 1D profile when the 1D solve converged, else the shear
+    estimate with a cold pseudo-time start, chosen by ``jnp.where``)."""
     fn = make_residual(model)
     kw = _solver_kwargs(model)
     if Y0 is None:
-        Y0, z0 = initial_guess(model, jax.lax.stop_gradient(params))
+        p0 = jax.lax.stop_gradient(params)
+        (Y1, z1), info1 = _couette1d.steady_state_with_info(model.base, p0.base)
+        ok1 = (info1.result == _solver.RESULTS.successful) & jnp.all(jnp.isfinite(Y1))
+        Ya, za = initial_guess(model, p0, Y1, z1)
+        Yb, zb = initial_guess(model, p0)
+        Y0, z0 = jnp.where(ok1, Ya, Yb), jnp.where(ok1, za, zb)
+        kw["ptc_dt0"] = jnp.where(ok1, PTC_DT0_WARM, PTC_DT0)
     else:
         kw["ptc_dt0"] = PTC_DT0_WARM
     return _solver.steady_state(fn, Y0, z0, params, **kw)
@@ -173,9 +216,13 @@ def solve_scene_2d(scene, progress: bool = False) -> CouetteResult:
     t0 = time.perf_counter()
     Y0, z0 = guess(params)
     run.lower(params, Y0, z0, jnp.asarray(PTC_DT0)).compile()
+    _, run1, guess1 = _couette1d._compiled(model.base)
+    Y1, z1 = guess1(params.base)
+    run1.lower(params.base, Y1, z1, jnp.asarray(PTC_DT0)).compile()
+    _from_1d(model, params, Y1, z1)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sol, path = solve_robust_2d(model, params)
+    sol, path, guess_info = solve_robust_2d(model, params, with_info=True)
     jax.block_until_ready(sol.Y)
     solve_s = time.perf_counter() - t0
     converged = _ok(sol)
@@ -186,8 +233,11 @@ def solve_scene_2d(scene, progress: bool = False) -> CouetteResult:
         converged=converged,
         dimensions=2,
         newton_iterations=int(sol.steps),
-        gmres_iterations_total=0,
-        linear_solver="exact block-tridiagonal LU across r of dense z-blocks (no Krylov)",
+        gmres_iterations_total=int(sol.linear_iterations),
+        preconditioner_refreshes=int(sol.jacobian_refreshes),
+        initial_guess=guess_info,
+        linear_solver=("Newton-Krylov: GMRES right-preconditioned by the lagged exact"
+                       " block-tridiagonal factorisation across r of dense z-blocks"),
         residual_norm=float(sol.residual_norm),
         stokes=St if math.isfinite(St) else "inf",
         stokes_definition="St = tau_s dU / W, W = distance between bump-centre planes",
@@ -256,7 +306,8 @@ def continuation_2d(scene, key: str, values, progress: bool = True):
             fields = {k: np.asarray(a) for k, a in obs.items()}
         results.append(CouetteResult(
             converged=ok, profile=prof, fields=fields, Y=sol.Y, z=sol.z,
-            summary=dict(value=v, newton_iterations=int(sol.steps)),
+            summary=dict(value=v, newton_iterations=int(sol.steps),
+                         gmres_iterations=int(sol.linear_iterations)),
         ))
     return results
 

@@ -126,6 +126,32 @@ class Couette2DModel:
         """Face positions in z, ``(nz+1,)``; face 0 is the wall at z = 0."""
         return np.arange(self.nz + 1) * self.dz
 
+    def jacobian_pattern(self):
+        """Sparsity of a radial column's Jacobian blocks (:class:`gasgrain.solver.BlockPattern`).
+
+        Every row of cell ``(i, j)`` depends on cells ``j - 1, j, j + 1`` of the neighbouring
+        columns and on ``ln p_i`` (5-point stencil, wall rows averaging two cells in z): colour
+        ``3 a + j mod 3`` for field ``a`` at z cell ``j`` and one colour for ``ln p``, so
+        ``C = 3 m + 1`` colours whatever ``nz``. The radial-balance row (a depth average) is
+        the one dense row. Checked against ``jax.jacfwd`` in the tests.
+        """
+        from ..solver import BlockPattern
+
+        m, nz2 = self.n_fields, self.nz + 2
+        M, C = self.block_size, 3 * m + 1
+        a = np.repeat(np.arange(m), nz2)
+        j = np.tile(np.arange(nz2), m)
+        colours = np.concatenate([3 * a + j % 3, [C - 1]])
+        cand = -np.ones((M, C), int)
+        for row in range(M - 1):
+            jr = j[row]
+            for jj in (jr - 1, jr, jr + 1):
+                if 0 <= jj < nz2:
+                    for b in range(m):
+                        cand[row, 3 * b + jj % 3] = b * nz2 + jj
+            cand[row, C - 1] = M - 1
+        return BlockPattern(colours=colours, candidates=cand, dense_rows=np.array([M - 1]))
+
     def unpack(self, Y):
         """``Y (nr+2, M) -> (fields (m, nr+2, nz+2), lnp (nr+2,))``."""
         m, nz2 = self.n_fields, self.nz + 2

@@ -24,6 +24,7 @@ from .newton import (
     solve_structured as solve_structured,
 )
 from .structured_jacobian import (
+    BlockPattern as BlockPattern,
     BorderedBlockTridiagonal as BorderedBlockTridiagonal,
     structured_jacobian as structured_jacobian,
     value_and_structured_jacobian as value_and_structured_jacobian,
@@ -32,6 +33,7 @@ from .structured_jacobian import (
 
 __all__ = [
     "RESULTS",
+    "BlockPattern",
     "BlockTridiagonalLU",
     "BorderedBlockTridiagonal",
     "BorderedLU",

@@ -45,6 +45,7 @@ def implicit_root(
     Y: Float[Array, "n m"],
     z: Float[Array, " k"],
     args: Any,
+    pattern: Any = None,
 ) -> tuple[Array, Array]:
     r"""Attach implicit derivatives w.r.t. ``args`` to a known root ``(Y, z)`` of ``fn``.
 
@@ -61,6 +62,8 @@ def implicit_root(
         A root, shapes ``(n, m)`` and ``(k,)``.
     args : pytree
         Parameters; array leaves are differentiated, other leaves are static.
+    pattern : BlockPattern, optional
+        Sparsity of the Jacobian blocks (:class:`~gasgrain.solver.BlockPattern`).
     """
     dynamic, static = eqx.partition(args, eqx.is_array)
 
@@ -75,7 +78,7 @@ def implicit_root(
     def root_jvp(primals, tangents):
         Y_, z_, dyn = primals
         _, _, ddyn = tangents
-        _, jac = value_and_structured_jacobian(f, Y_, z_, dyn)
+        _, jac = value_and_structured_jacobian(f, Y_, z_, dyn, pattern)
         lu = factor_bordered(jac)
         _, (dF_loc, dF_glob) = jax.jvp(lambda d: f(Y_, z_, d), (dyn,), (ddyn,))
 
@@ -152,5 +155,5 @@ def steady_state(
     args_nodiff = eqx.combine(jax.tree.map(stop, dynamic), static)
     info = solve_structured(fn, stop(jnp.asarray(Y0)), stop(jnp.asarray(z0)), args_nodiff, **kwargs)
     info = jax.tree.map(stop, info)
-    Y, z = implicit_root(fn, info.Y, info.z, args)
+    Y, z = implicit_root(fn, info.Y, info.z, args, kwargs.get("pattern"))
     return (Y, z), info

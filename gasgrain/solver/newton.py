@@ -1,10 +1,25 @@
 r"""Damped Newton solver for structured steady residuals ``fn(Y, z, args) = 0``.
 
-Each step assembles the exact bordered block-tridiagonal Jacobian
+Linear algebra (``linear_solver``)
+----------------------------------
+``"structured"`` (default): each step assembles the exact bordered block-tridiagonal Jacobian
 (:func:`~gasgrain.solver.structured_jacobian.value_and_structured_jacobian`), factorises it
 directly (:func:`~gasgrain.solver.block_tridiagonal.factor_bordered`) and solves
-:math:`J\,\delta = -F`. No Krylov method is involved: unpreconditioned GMRES stalls on these
-Jacobians already at ``n = 32`` cells.
+:math:`J\,\delta = -F`.
+
+``"krylov"``: inexact Newton–Krylov. The operator is the matrix-free JVP of the residual (one
+``jax.linearize`` per step); GMRES (:mod:`~gasgrain.solver.gmres`) is right-preconditioned by
+the block factorisation of the Jacobian *at an earlier iterate* (with its pseudo-time shift),
+which is refreshed only when it stops paying: when GMRES needed more than
+``refresh_iterations`` steps or did not converge (then the step is retried at once with a
+fresh factorisation), or when the Newton residual fails to fall by ``stall_ratio`` after the
+pseudo-time phase. The forcing term is :math:`\|J\delta + F\|_2 \le \eta\|F\|_2` with
+:math:`\eta` = ``krylov_rtol`` (and never tighter than a tenth of the Newton tolerance).
+Unpreconditioned GMRES stalls on these Jacobians already at ``n = 32`` cells; with the lagged
+factorisation it needs a few products per step, independently of the grid (Knoll & Keyes 2004,
+J. Comput. Phys. 193, 357, §3.1: "lagged" or "frozen" Jacobian preconditioning).
+
+``"dense"``: ``jax.jacfwd`` + ``jnp.linalg.solve`` (a baseline for benchmarks).
 
 Globalisation
 -------------
@@ -49,7 +64,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from .block_tridiagonal import factor_bordered
-from .structured_jacobian import value_and_structured_jacobian
+from .gmres import GMRESResult, gmres
+from .structured_jacobian import BlockPattern, value_and_structured_jacobian
 
 
 __all__ = ["RESULTS", "NewtonSolution", "solve_structured"]
@@ -81,6 +97,10 @@ class NewtonSolution(eqx.Module):
         :math:`\\|F\\|_\\infty` at ``(Y, z)``.
     residual_history : Array, shape (max_steps + 1,)
         :math:`\\|F\\|_\\infty` after each accepted step, padded with NaN.
+    linear_iterations : Array (int)
+        GMRES iterations over the whole solve (0 for the direct solvers).
+    jacobian_refreshes : Array (int)
+        Jacobian assemblies + factorisations (one per step for the direct solvers).
     """
 
     Y: Float[Array, "n m"]
@@ -89,6 +109,8 @@ class NewtonSolution(eqx.Module):
     steps: Int[Array, ""]
     residual_norm: Float[Array, ""]
     residual_history: Float[Array, " max_steps+1"]
+    linear_iterations: Int[Array, ""]
+    jacobian_refreshes: Int[Array, ""]
 
 
 def _maxabs(*xs):
@@ -119,15 +141,58 @@ def _dense_direction(fn, Y, z, args, shift):
     return (F[: n * m].reshape(n, m), F[n * m :]), (d[: n * m].reshape(n, m), d[n * m :])
 
 
-def _structured_direction(fn, Y, z, args, shift):
-    (F_loc, F_glob), jac = value_and_structured_jacobian(fn, Y, z, args)
-    jac = jac.add_to_diagonal(shift)
-    dY, dz = factor_bordered(jac).solve(-F_loc, -F_glob)
-    return (F_loc, F_glob), (dY, dz)
+def _factor(fn, Y, z, args, shift, pattern):
+    _, jac = value_and_structured_jacobian(fn, Y, z, args, pattern)
+    return factor_bordered(jac.add_to_diagonal(shift))
+
+
+def _structured_direction(fn, Y, z, args, shift, F_loc, F_glob, pattern=None):
+    return _factor(fn, Y, z, args, shift, pattern).solve(-F_loc, -F_glob)
+
+
+def _krylov_direction(fn, Y, z, args, shift, F_loc, F_glob, lu, refresh, pattern, kopts):
+    """Newton direction by GMRES preconditioned with the lagged factorisation ``lu``
+    (refactorised first if ``refresh``, and once more if GMRES fails with a stale one).
+    Returns ``(dY, dz), lu, iterations, refactorisations, converged, last_iterations``."""
+    n, m = Y.shape
+    nm = n * m
+
+    def split(v):
+        return v[:nm].reshape(n, m), v[nm:]
+
+    def flat(a, b):
+        return jnp.concatenate([a.ravel(), b])
+
+    _, lin = jax.linearize(lambda Y_, z_: fn(Y_, z_, args), Y, z)
+
+    def matvec(v):
+        dY, dz = split(v)
+        a, b = lin(dY, dz)
+        return flat(a + shift * dY, b)
+
+    rhs = -flat(F_loc, F_glob)
+
+    def attempt(c):
+        lu, k, _res, again, it, nref = c
+        lu = jax.lax.cond(again, lambda: _factor(fn, Y, z, args, shift, pattern), lambda: lu)
+        res = gmres(matvec, rhs, lambda v: flat(*lu.solve(*split(v))), rtol=kopts["rtol"],
+                    atol=kopts["atol"], restart=kopts["restart"],
+                    max_restarts=kopts["max_restarts"])
+        retry = (~res.converged) & (~again)  # a stale preconditioner failed: refresh once
+        return lu, k + 1, res, retry, it + res.iterations, nref + again.astype(nref.dtype)
+
+    zero = jnp.zeros_like(rhs)
+    res0 = GMRESResult(
+        x=zero, iterations=jnp.array(0), residual_norm=jnp.asarray(jnp.inf, rhs.dtype),
+        converged=jnp.asarray(False))
+    init = (lu, jnp.array(0), res0, jnp.asarray(refresh), jnp.array(0), jnp.array(0))
+    lu, _, res, _, it, nref = jax.lax.while_loop(
+        lambda c: (c[1] == 0) | c[3], attempt, init)
+    return split(res.x), lu, it, nref, res.converged, res.iterations
 
 
 @eqx.filter_jit
-def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver):
+def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts):
     # Every option in `opts` is a traced array: one compilation serves all option values.
     rtol, atol, min_step = opts["rtol"], opts["atol"], opts["min_step"]
     line_search, use_ptc, ptc_dt_max = opts["line_search"], opts["use_ptc"], opts["ptc_dt_max"]
@@ -135,7 +200,7 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver):
     n, m = Y0.shape
     lo, hi, mask = opts["lower"], opts["upper"], opts["ptc_mask"]
     Y0 = jnp.clip(Y0, lo, hi)
-    direction = _dense_direction if linear_solver == "dense" else _structured_direction
+    krylov = linear_solver == "krylov"
 
     F0_loc, F0_glob = fn(Y0, z0, args)
     f0 = _maxabs(F0_loc, F0_glob)
@@ -144,16 +209,35 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver):
     history = jnp.full((max_steps + 1,), jnp.nan, dtype).at[0].set(f0)
     result0 = RESULTS.where(finite0, RESULTS.successful, RESULTS.nonfinite)
     done0 = (~finite0) | (f0 <= atol)
-    init = (Y0, z0, F0_loc, F0_glob, f0, jnp.array(0), result0, done0, history, opts["ptc_dt0"])
+    shift0 = jnp.where(use_ptc, mask / opts["ptc_dt0"], 0.0)
+    # linear-solver state: lagged factorisation (Krylov only), refresh flag, counters
+    # (a placeholder factorisation of the right shapes, refreshed at the first step: tracing
+    # the assembly once keeps the compile time down)
+    lu0 = None
+    if krylov:
+        shapes = jax.eval_shape(lambda: _factor(fn, Y0, z0, args, shift0, pattern))
+        lu0 = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
+    lin0 = dict(lu=lu0, refresh=jnp.asarray(krylov), iters=jnp.array(0), refreshes=jnp.array(0))
+    # a tenth of the Newton tolerance in the 2-norm: the linear residual never limits |F|_inf
+    lin_atol = 0.1 * ftol
+    init = (Y0, z0, F0_loc, F0_glob, f0, jnp.array(0), result0, done0, history, opts["ptc_dt0"],
+            lin0)
 
     def cond(carry):
-        *_, step, _result, done, _h, _dt = carry
+        *_, step, _result, done, _h, _dt, _lin = carry
         return (~done) & (step < max_steps)
 
     def body(carry):
-        Y, z, F_loc, F_glob, fnorm, step, result, done, history, dt = carry
+        Y, z, F_loc, F_glob, fnorm, step, result, done, history, dt, lin = carry
         shift = jnp.where(use_ptc, mask / dt, 0.0)
-        _, (dY, dz) = direction(fn, Y, z, args, shift)
+        if krylov:
+            ko = dict(kopts, atol=lin_atol)
+            (dY, dz), lu, its, nref, lin_ok, last_its = _krylov_direction(
+                fn, Y, z, args, shift, F_loc, F_glob, lin["lu"], lin["refresh"], pattern, ko)
+        elif linear_solver == "dense":
+            _, (dY, dz) = _dense_direction(fn, Y, z, args, shift)
+        else:
+            dY, dz = _structured_direction(fn, Y, z, args, shift, F_loc, F_glob, pattern)
         dir_ok = _all_finite(dY, dz)
         dY = jnp.where(dir_ok, dY, 0.0)
         dz = jnp.where(dir_ok, dz, 0.0)
@@ -199,15 +283,24 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver):
         )
         result = RESULTS.where(accept, RESULTS.successful, fail_code)
         done = converged | (~accept)
+        if krylov:
+            newton_phase = (~use_ptc) | (dt >= ptc_dt_max)
+            stalled = accept & newton_phase & (fnew > kopts["stall_ratio"] * fnorm)
+            refresh = (last_its > kopts["refresh_iterations"]) | (~lin_ok) | stalled | (~accept)
+            lin = dict(lu=lu, refresh=refresh, iters=lin["iters"] + its,
+                       refreshes=lin["refreshes"] + nref)
+        else:
+            lin = dict(lin, refreshes=lin["refreshes"] + 1)
         dt_ser = jnp.minimum(dt * fnorm / jnp.maximum(fnew, jnp.finfo(dtype).tiny), ptc_dt_max)
         dt = jnp.where(use_ptc, dt_ser, dt)
-        return Y, z, F_loc, F_glob, fnew, step, result, done, history, dt
+        return Y, z, F_loc, F_glob, fnew, step, result, done, history, dt, lin
 
     final = jax.lax.while_loop(cond, body, init)
-    Y, z, F_loc, F_glob, fnorm, step, result, done, history, _ = final
+    Y, z, F_loc, F_glob, fnorm, step, result, done, history, _, lin = final
     result = RESULTS.where(done, result, RESULTS.max_steps_reached)
     return NewtonSolution(Y=Y, z=z, result=result, steps=step, residual_norm=fnorm,
-                          residual_history=history)
+                          residual_history=history, linear_iterations=lin["iters"],
+                          jacobian_refreshes=lin["refreshes"])
 
 
 def solve_structured(
@@ -227,7 +320,13 @@ def solve_structured(
     ptc_dt0: float | None = None,
     ptc_dt_max: float = 1e12,
     ptc_mask: Float[Array, "..."] | None = None,
-    linear_solver: Literal["structured", "dense"] = "structured",
+    linear_solver: Literal["structured", "krylov", "dense"] = "structured",
+    pattern: BlockPattern | None = None,
+    krylov_rtol: float = 1e-4,
+    krylov_restart: int = 20,
+    krylov_max_restarts: int = 2,
+    refresh_iterations: int = 8,
+    stall_ratio: float = 0.5,
 ) -> NewtonSolution:
     r"""Solve ``fn(Y, z, args) = (0, 0)`` by damped Newton with structured direct linear algebra.
 
@@ -258,8 +357,16 @@ def solve_structured(
         Pseudo-transient continuation: initial and maximum pseudo time step, and a 0/1 mask
         (broadcast to ``(n, m)``) of the local equations that get the ``1/dt`` shift (e.g. 0
         on algebraic ghost-cell equations). Off when ``ptc_dt0`` is None.
-    linear_solver : {"structured", "dense"}
-        "dense" uses ``jax.jacfwd`` + ``jnp.linalg.solve`` (a baseline for benchmarks).
+    linear_solver : {"structured", "krylov", "dense"}
+        Direct block factorisation every step, Newton–Krylov with the lagged factorisation as
+        preconditioner, or ``jax.jacfwd`` + ``jnp.linalg.solve`` (module docstring).
+    pattern : BlockPattern, optional
+        Sparsity of the Jacobian blocks (fewer JVPs per assembly; default dense blocks).
+    krylov_rtol, krylov_restart, krylov_max_restarts : optional
+        GMRES forcing term, Krylov dimension per cycle and number of cycles ("krylov").
+    refresh_iterations, stall_ratio : optional
+        Refactorise the preconditioner after a step that needed more GMRES iterations than
+        this, or (after the pseudo-time phase) whose residual fell by less than this factor.
 
     Returns
     -------
@@ -274,8 +381,9 @@ def solve_structured(
     >>> bool(sol.result == RESULTS.successful), round(float(sol.Y[0, 0]), 6)
     (True, 1.414214)
     """
-    if linear_solver not in ("structured", "dense"):
-        raise ValueError(f"linear_solver must be 'structured' or 'dense', got {linear_solver!r}")
+    if linear_solver not in ("structured", "krylov", "dense"):
+        raise ValueError(
+            f"linear_solver must be 'structured', 'krylov' or 'dense', got {linear_solver!r}")
     if jnp.ndim(Y0) != 2 or jnp.ndim(z0) != 1:
         raise ValueError(
             f"Y0 must have shape (n, m) and z0 shape (k,), got {jnp.shape(Y0)}, {jnp.shape(z0)}"
@@ -296,7 +404,12 @@ def solve_structured(
         ptc_dt0=jnp.asarray(jnp.inf if ptc_dt0 is None else ptc_dt0, dtype),
         ptc_dt_max=jnp.asarray(ptc_dt_max, dtype), ptc_mask=arr(ptc_mask, 1.0),
     )
-    sol = _solve(fn, Y0, z0, args, opts, int(max_steps), linear_solver)
+    kopts = dict(
+        rtol=jnp.asarray(krylov_rtol, dtype), restart=int(krylov_restart),
+        max_restarts=int(krylov_max_restarts), refresh_iterations=jnp.asarray(refresh_iterations),
+        stall_ratio=jnp.asarray(stall_ratio, dtype),
+    )
+    sol = _solve(fn, Y0, z0, args, opts, int(max_steps), linear_solver, pattern, kopts)
     if throw:
         Y = sol.result.error_if(sol.Y, sol.result != RESULTS.successful)
         sol = eqx.tree_at(lambda s: s.Y, sol, Y)

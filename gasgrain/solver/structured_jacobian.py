@@ -31,7 +31,19 @@ every cell of one colour at once does not mix columns), ``k`` JVPs give ``C`` an
 ``k`` VJPs give ``R``, i.e. ``O(3m + 2k)`` residual evaluations independently of ``n``
 (Curtis, Powell & Reid 1974 colouring). The stencil is *assumed*, not checked: a residual
 that couples cells further apart is assembled wrongly (the tests compare with ``jax.jacfwd``).
-A 2D solver with block lines uses the same colouring along lines.
+
+Sparse blocks (:class:`BlockPattern`)
+-------------------------------------
+When the blocks are large and sparse (a 2D grid stored as radial columns: one block = every z
+cell of a column), the ``3 m`` seeds above are wasteful. A :class:`BlockPattern` gives each of
+the ``m`` unknowns of a block a colour ``c < C`` such that every residual row ``a`` depends, in
+each neighbouring block, on at most one unknown of each colour, namely ``candidates[a, c]``
+(``-1``: none). Seeding all unknowns of block colour ``i mod 3`` and unknown colour ``c`` at once
+then gives every block entry exactly, from ``3 C`` JVPs. Rows that depend on many unknowns of
+one colour (a depth average) are listed in ``dense_rows`` and obtained instead by ``3 d``
+coloured VJPs (rows of blocks ``i`` and ``i + 3`` touch disjoint blocks). A 2D ``nr x nz`` grid
+with a 5-point stencil needs ``C = 3 m_f + 1`` colours, independent of ``nz`` (Curtis, Powell &
+Reid 1974; Coleman & Moré 1983, SIAM J. Numer. Anal. 20, 187).
 
 No physics here (STYLE §4.2: the solver knows only the residual).
 """
@@ -48,6 +60,7 @@ from jaxtyping import Array, Float
 
 
 __all__ = [
+    "BlockPattern",
     "BorderedBlockTridiagonal",
     "structured_jacobian",
     "value_and_structured_jacobian",
@@ -144,12 +157,47 @@ class BorderedBlockTridiagonal(eqx.Module):
         return jnp.concatenate([top, bottom], axis=0)
 
 
+class BlockPattern(eqx.Module):
+    """Sparsity of the blocks of a block-tridiagonal Jacobian (module docstring).
+
+    Attributes
+    ----------
+    colours : int array, shape (m,)
+        Colour ``< C`` of each unknown of a block.
+    candidates : int array, shape (m, C)
+        ``candidates[a, c]``: the one unknown of colour ``c`` (in any neighbouring block, the
+        block itself included) that residual row ``a`` may depend on, or ``-1``.
+    dense_rows : int array, shape (d,)
+        Rows of a block that may depend on any unknown of the neighbouring blocks (assembled
+        by reverse mode). Their ``candidates`` are ignored.
+    """
+
+    colours: Array
+    candidates: Array
+    dense_rows: Array
+
+    @property
+    def n_colours(self) -> int:
+        return int(self.candidates.shape[1])
+
+
+def dense_block_pattern(m: int) -> BlockPattern:
+    """The pattern of dense ``m x m`` blocks: one colour per unknown (the default)."""
+    import numpy as np
+
+    return BlockPattern(
+        colours=np.arange(m), candidates=np.tile(np.arange(m), (m, 1)),
+        dense_rows=np.zeros((0,), int),
+    )
+
+
 @eqx.filter_jit
 def value_and_structured_jacobian(
     fn: Callable[[Array, Array, Any], tuple[Array, Array]],
     Y: Float[Array, "n m"],
     z: Float[Array, " k"],
     args: Any = None,
+    pattern: BlockPattern | None = None,
 ) -> tuple[tuple[Array, Array], BorderedBlockTridiagonal]:
     r"""Residual and its exact bordered block-tridiagonal Jacobian at ``(Y, z)``.
 
@@ -164,6 +212,8 @@ def value_and_structured_jacobian(
         Global unknowns.
     args : pytree
         Passed through to ``fn``.
+    pattern : BlockPattern, optional
+        Sparsity of the blocks; default dense blocks (``3 m`` seeds).
 
     Returns
     -------
@@ -174,8 +224,8 @@ def value_and_structured_jacobian(
 
     Notes
     -----
-    Uses ``3 m + k`` forward-mode products (one linearisation, vmapped) and ``k`` reverse-mode
-    products. With seeds :math:`S_{c,b}` = unit vector in field ``b`` on every cell
+    Uses ``3 C + k`` forward-mode products (one linearisation, vmapped; ``C = m`` for dense
+    blocks) and ``k`` (plus ``3 d`` for dense rows) reverse-mode products. With seeds :math:`S_{c,b}` = unit vector in field ``b`` on every cell
     :math:`j \equiv c \pmod 3`, the product :math:`(A S_{c,b})_i` equals column ``b`` of block
     :math:`A_{i,j}` for the unique :math:`j \in \{i-1,i,i+1\}` with :math:`j \equiv c`.
     """
@@ -190,23 +240,45 @@ def value_and_structured_jacobian(
 
     (F_loc, F_glob), lin = jax.linearize(f, (Y, z))
 
-    # --- 3m coloured seeds for the tridiagonal part, then k seeds for the z-columns.
+    if pattern is None:
+        pattern = dense_block_pattern(m)
+    colours = jnp.asarray(pattern.colours)
+    cand = jnp.asarray(pattern.candidates)
+    C = pattern.n_colours
+
+    # --- 3C coloured seeds: block colour (i mod 3) x unknown colour c.
     cells = jnp.arange(n)
-    colour_mask = (cells[None, :] % 3 == jnp.arange(3)[:, None]).astype(dtype)  # (3, n)
-    eye_m = jnp.eye(m, dtype=dtype)
-    seeds_Y = colour_mask[:, None, :, None] * eye_m[None, :, None, :]  # (3, m, n, m)
-    seeds_Y = seeds_Y.reshape(3 * m, n, m)
-    out_loc_Y, _ = jax.vmap(lambda s: lin((s, jnp.zeros((k,), dtype))))(seeds_Y)
-    out_loc_Y = out_loc_Y.reshape(3, m, n, m)  # [colour, seed field b, cell i, eq field a]
+    block_mask = (cells[None, :] % 3 == jnp.arange(3)[:, None]).astype(dtype)  # (3, n)
+    unk_mask = (colours[None, :] == jnp.arange(C)[:, None]).astype(dtype)  # (C, m)
+    seeds_Y = (block_mask[:, None, :, None] * unk_mask[None, :, None, :]).reshape(3 * C, n, m)
+    out, _ = jax.vmap(lambda s: lin((s, jnp.zeros((k,), dtype))))(seeds_Y)
+    out = out.reshape(3, C, n, m)  # [block colour, unknown colour c, block i, row a]
+
+    # Scatter: entry [a, cand[a, c]] of block (i_eq, j_unk) is out[j_unk % 3, c, i_eq, a].
+    rows_a = jnp.broadcast_to(jnp.arange(m)[:, None], (m, C))
+    cols_b = jnp.where(cand >= 0, cand, m)  # -1 -> a dummy column m, dropped below
 
     def gather(i_eq, j_unk):
-        # block [a, b] = d F[i_eq, a] / d Y[j_unk, b]
-        blk = out_loc_Y[j_unk % 3, :, i_eq, :]  # (..., b, a)
-        return jnp.swapaxes(blk, -1, -2)
+        vals = out[(j_unk % 3)[:, None], jnp.arange(C)[None, :], i_eq[:, None], :]  # (b, C, m)
+        vals = jnp.swapaxes(vals, 1, 2)  # (b, m rows, C)
+        blk = jnp.zeros((i_eq.shape[0], m, m + 1), dtype)
+        return blk.at[:, rows_a, cols_b].set(vals)[:, :, :m]
 
     diag = gather(cells, cells)
     lower = gather(cells[1:], cells[:-1])
     upper = gather(cells[:-1], cells[1:])
+
+    d = int(pattern.dense_rows.shape[0])
+    if d:
+        # Dense rows by 3 d coloured VJPs: rows (i, a) with i = c mod 3 touch disjoint blocks.
+        dense = jnp.asarray(pattern.dense_rows)
+        _, vjp_loc = jax.vjp(lambda Y_: fn(Y_, z, args)[0], Y)
+        cot = block_mask[:, None, :, None] * (jnp.arange(m)[None, None, :] == dense[:, None, None])[None]
+        (G,) = jax.vmap(vjp_loc)(cot.reshape(3 * d, n, m))
+        G = G.reshape(3, d, n, m)  # [row block colour, dense row, unknown block, unknown]
+        diag = diag.at[:, dense, :].set(G[cells % 3, :, cells, :])
+        lower = lower.at[:, dense, :].set(G[cells[1:] % 3, :, cells[:-1], :])
+        upper = upper.at[:, dense, :].set(G[cells[:-1] % 3, :, cells[1:], :])
 
     if k == 0:  # no global unknowns: a plain block-tridiagonal system
         col = jnp.zeros((n, m, 0), dtype)
@@ -232,9 +304,10 @@ def structured_jacobian(
     Y: Float[Array, "n m"],
     z: Float[Array, " k"],
     args: Any = None,
+    pattern: BlockPattern | None = None,
 ) -> BorderedBlockTridiagonal:
     """Exact bordered block-tridiagonal Jacobian of ``fn`` at ``(Y, z)``.
 
     See :func:`value_and_structured_jacobian`, of which this drops the residual value.
     """
-    return value_and_structured_jacobian(fn, Y, z, args)[1]
+    return value_and_structured_jacobian(fn, Y, z, args, pattern)[1]

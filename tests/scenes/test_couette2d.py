@@ -73,6 +73,22 @@ def test_layout_and_stencil(cell):
     assert set(touched.tolist()) == {6, 7, 8}
 
 
+def test_sparse_block_pattern_gives_the_exact_jacobian(cell):
+    """The 2D colouring (3(3m+1) JVPs + 3 VJPs) reproduces the dense-block colouring (3M JVPs,
+    itself checked against jax.jacfwd in tests/solver) at a perturbed, non-uniform state."""
+    from gasgrain.solver import value_and_structured_jacobian
+
+    _, model, params, sol = cell
+    fn = make_residual(model)
+    Y = sol.Y + 1e-3 * jax.random.normal(jax.random.PRNGKey(3), sol.Y.shape)
+    _, J_dense = value_and_structured_jacobian(fn, Y, sol.z, params)
+    _, J_sparse = value_and_structured_jacobian(fn, Y, sol.z, params, model.jacobian_pattern())
+    for name in ("lower", "diag", "upper", "col", "row", "corner"):
+        a, b = np.asarray(getattr(J_dense, name)), np.asarray(getattr(J_sparse, name))
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * np.abs(a).max(), err_msg=name)
+    assert np.abs(np.asarray(J_dense.lower)).max() > 0  # not trivially zero
+
+
 def test_z_uniform_equivalence_with_1d(cell):
     """Frictionless elastic side walls: the 2D solution is z-uniform and equals the 1D one."""
     sc, model, params, _ = cell
@@ -181,7 +197,12 @@ def test_solve_scene_2d_outputs(cell, tmp_path):
         assert res.profile[k].shape == (nr,)
         np.testing.assert_allclose(res.profile[k], res.fields[k].mean(axis=1))
     s = res.summary
-    assert s["gmres_iterations_total"] == 0 and s["dimensions"] == 2
+    assert s["dimensions"] == 2 and s["initial_guess"]["guess"] == "1d"
+    # Newton-Krylov: at least one GMRES step per Newton step, and the lagged preconditioner
+    # refactorised on fewer steps than there are Newton steps (that is its point)
+    assert s["newton_iterations"] <= 15
+    assert s["gmres_iterations_total"] >= s["newton_iterations"]
+    assert 1 <= s["preconditioner_refreshes"] < s["newton_iterations"]
     assert s["balances"]["torque_imbalance_rel"] < 1e-10
     c2.plot_fields(res, tmp_path / "fields.png")
     assert (tmp_path / "fields.png").stat().st_size > 0

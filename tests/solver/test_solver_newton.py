@@ -133,3 +133,33 @@ def test_jit_and_vmap_over_args_equal_a_loop():
         np.testing.assert_allclose(sols.Y[i], ref.Y, rtol=1e-12, atol=1e-13)
         np.testing.assert_allclose(sols.z[i], ref.z, rtol=1e-12, atol=1e-13)
         assert int(sols.steps[i]) == int(ref.steps)
+
+
+def test_newton_krylov_reaches_the_same_root_with_lagged_preconditioner():
+    Y0, z0 = bvp_guess(N)
+    args = bvp_args(alpha=1.5)
+    direct = solve_structured(bvp, Y0, z0, args)
+    nk = solve_structured(bvp, Y0, z0, args, linear_solver="krylov", krylov_rtol=1e-8)
+    assert direct.result == OK and nk.result == OK
+    np.testing.assert_allclose(nk.Y, direct.Y, atol=1e-10)
+    np.testing.assert_allclose(nk.z, direct.z, atol=1e-10)
+    # with a tight forcing term the inexact Newton iterates follow exact Newton
+    assert abs(int(nk.steps) - int(direct.steps)) <= 1
+    assert int(nk.linear_iterations) >= int(nk.steps)  # at least one GMRES step per Newton
+    assert 1 <= int(nk.jacobian_refreshes) <= int(nk.steps) + 1
+    assert int(direct.linear_iterations) == 0
+    assert int(direct.jacobian_refreshes) == int(direct.steps)
+
+
+def test_newton_krylov_refreshes_only_when_the_preconditioner_goes_stale():
+    # never refresh on iteration count: GMRES with the initial factorisation must do the work,
+    # so it needs more iterations per step than with a fresh one (and still converges)
+    Y0, z0 = bvp_guess(N)
+    args = bvp_args(alpha=1.5)
+    lazy = solve_structured(bvp, Y0, z0, args, linear_solver="krylov", refresh_iterations=1000,
+                            stall_ratio=1e3, krylov_restart=40)
+    eager = solve_structured(bvp, Y0, z0, args, linear_solver="krylov", refresh_iterations=0)
+    assert lazy.result == OK and eager.result == OK
+    np.testing.assert_allclose(lazy.Y, eager.Y, atol=1e-10)
+    assert int(lazy.jacobian_refreshes) < int(eager.jacobian_refreshes)
+    assert int(lazy.linear_iterations) > int(eager.linear_iterations)
