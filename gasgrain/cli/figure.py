@@ -2,7 +2,20 @@
 
 Figures are kept in a registry, :data:`FIGURES`: each entry is a :class:`Figure` with a help
 line, a function adding its options to its sub-parser, and a runner taking the argparse
-namespace. Register a new one with :func:`register` (``fig2`` will join ``fig3``).
+namespace. Register a new one with :func:`register`.
+
+``gasgrain figure fig2 [--scene SCENE] [--set KEY=VALUE ...] [--stokes inf --stokes 50 ...]
+[--slip-threshold 0.01] [--out DIR]`` — P1 Fig. 2 (:mod:`gasgrain.studies.fig2`): the
+depth-averaged sqrt(T)/dU against r/d in the 2D (r, z) cell for Stokes numbers from dry (inf)
+down to viscous-dominated (default inf, 1000, 300, 100, 50, 40), warm-started in decreasing St,
+with ``geometry.dimensions=2`` and ``effects.gas_momentum=true`` unless ``--set`` says otherwise
+(``flow.stokes`` is chosen with ``--stokes``). Writes ``fig2.csv`` (long format, columns
+``stokes, r_over_d, sqrtT_over_dU, nu, us_over_dU, ug_over_dU, ug_minus_us_max_over_dU``; the
+gas columns are ``nan`` for the dry cell), ``fig2.png`` (r/d axis inverted as in P1: outer bumps
+at 114d left, inner at 105d right) and ``summary.json`` (per St: converged, Newton iterations,
+largest |u_g - u_s|/dU and where, slip-layer width in d), and prints a table. A Stokes number
+that does not converge is reported, not fatal; if none converges only ``summary.json`` is
+written (exit 3).
 
 ``gasgrain figure fig3 [--scene SCENE] [--set KEY=VALUE ...] [--nu 0.05 --nu 0.40]
 [--delta 0.2] [--out DIR]`` — P1 Fig. 3 (:mod:`inference.fig3`): relative variation of the
@@ -16,6 +29,7 @@ sqrtT_over_dU, resolved_plus, resolved_minus, first_order_plus, first_order_minu
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -24,7 +38,7 @@ import numpy as np
 from ._common import NotConvergedError, OutputStage, UserError, default_out, parse_float
 
 
-__all__ = ["Figure", "FIGURES", "register", "add_parser", "run_fig3"]
+__all__ = ["Figure", "FIGURES", "register", "add_parser", "run_fig2", "run_fig3"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,6 +76,83 @@ def add_parser(subparsers) -> None:
 
 def _no_figure(args) -> int:
     raise UserError(f"figure: name a figure ({', '.join(FIGURES)})")
+
+
+# --------------------------------------------------------------------------- fig2
+# outputs of ``figure fig2``: removed from --out when a run writes only summary.json
+_FIG2_FILES = ("fig2.csv", "fig2.png", "summary.json")
+
+
+def _fig2_arguments(q) -> None:
+    from ..studies.fig2 import SLIP_THRESHOLD
+
+    q.add_argument("--scene", default="microgravity-cell", metavar="SCENE",
+                   help="base scene, an annulus (default %(default)s: P1 Fig. 2 conditions)")
+    q.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one scene value, e.g. --set geometry.cells=32 (repeatable; "
+                        "geometry.dimensions=2 and effects.gas_momentum=true unless set)")
+    q.add_argument("--stokes", dest="stokes", action="append", type=parse_float, default=None,
+                   metavar="ST", help="Stokes number(s), inf = dry (repeatable; default: inf, "
+                                      "1000, 300, 100, 50, 40)")
+    q.add_argument("--slip-threshold", type=parse_float, default=SLIP_THRESHOLD, metavar="S",
+                   help="|u_g - u_s|/dU above which the slip counts as not small, for the "
+                        "slip-layer width (default %(default)s)")
+
+
+def run_fig2(args) -> int:
+    """Validate everything (exit 2, no files), run :func:`~gasgrain.studies.fig2.fig2_study`,
+    write fig2.csv, fig2.png and summary.json; exit 3 (summary.json only) if no St converged."""
+    from ..scenes.spec import SceneError, load_scene
+    from ..studies import fig2 as study
+
+    for item in args.overrides:
+        if str(item).partition("=")[0].strip() == "flow.stokes":
+            raise UserError("--set flow.stokes: the study sweeps St; choose the values with "
+                            "--stokes (e.g. --stokes inf --stokes 50)")
+    forced = ["geometry.dimensions=2", "effects.gas_momentum=true"]  # later --set wins
+    try:
+        scene = load_scene(args.scene, forced + list(args.overrides))
+        study.check_scene(scene)
+        values = study.check_stokes(args.stokes or study.DEFAULT_STOKES, name="--stokes")
+    except (SceneError, ValueError) as exc:
+        raise UserError(str(exc)) from None
+    if not 0.0 < args.slip_threshold < 1.0:
+        raise UserError(f"--slip-threshold={args.slip_threshold} is outside the allowed range "
+                        "(0, 1)")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+
+    result = study.fig2_study(scene, values, progress=True, slip_threshold=args.slip_threshold)
+    summary = result.summary()
+    if not result.any_converged:
+        with OutputStage(out) as st:
+            st.write_json("summary.json", summary)
+        for name in _FIG2_FILES:
+            if name not in st.names and (out / name).is_file():
+                (out / name).unlink()
+        raise NotConvergedError(
+            f"fig2: no Stokes number converged ({', '.join(c.label for c in result.cases)}); "
+            f"try larger --stokes values or a coarser grid; wrote {out / 'summary.json'}",
+            files={"summary.json": out / "summary.json"})
+    sc = scene
+    title = (f"P1 Fig. 2: {sc.name}, nu_mean={sc.flow.nu_mean:g}, g0={sc.material.g0}, "
+             f"{sc.geometry.cells}x{sc.geometry.cells_z} cells")
+    with OutputStage(out) as st:
+        study.write_csv(result, st.path("fig2.csv"))
+        st.write_json("summary.json", summary)
+        study.plot_fig2(result, st.path("fig2.png"), title=title)
+    print(result.table())
+    for c in result.cases:
+        if not c.converged:
+            print(f"gasgrain: warning: fig2: {c.label} did not converge (left out of fig2.csv "
+                  "and fig2.png)", file=sys.stderr)
+    width = summary["slip_layer_width_max_over_d"]
+    if width is not None:
+        print(f"|u_g - u_s| >= {result.slip_threshold:g} dU only within {width:.3g} d of a "
+              "boundary (P1: within about one diameter)")
+    print(f"wrote {', '.join(st.names)} to {out}")
+    return 0
 
 
 # --------------------------------------------------------------------------- fig3
@@ -150,5 +241,7 @@ def _plot_fig3(cases, path, title) -> None:
     plt.close(fig)
 
 
+register("fig2", "P1 Fig. 2: depth-averaged sqrt(T)/dU against r/d from dry to St = 40, "
+                 "with the gas-solid slip layer", _fig2_arguments, run_fig2)
 register("fig3", "P1 Fig. 3: sensitivity of the sqrt(T) profile to R_diss (+-20 %)",
          _fig3_arguments, run_fig3)
