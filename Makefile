@@ -15,9 +15,9 @@ install: $(BIN)/python
 install-test: $(BIN)/python
 	$(BIN)/pip install -q -e ".[test]"
 
-# The main job: solve the built-in microgravity cell (P1 Fig. 2 conditions).
+# The main job: the 2D Fig. 2 study of the built-in microgravity cell (P1).
 run: install
-	$(BIN)/gasgrain solve microgravity-cell --out gasgrain-out/solve
+	$(BIN)/gasgrain figure fig2 --out gasgrain-out/fig2
 
 test: install-test
 	$(BIN)/python -m pytest -q

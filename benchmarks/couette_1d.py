@@ -69,7 +69,7 @@ from gasgrain import solver as _solver  # noqa: E402
 from gasgrain.solver import RESULTS, solve_structured  # noqa: E402
 
 
-SCENE = "microgravity-cell"
+SCENE = "microgravity-cell-1d"
 POINT = ("material.g0=torquato", "flow.nu_mean=0.3", "numerics.tol=1e-8")
 QUICK_EXTRA = ("effects.bump_friction=false",)
 WARM_NU = 0.29  # the converged neighbour a warm start begins from

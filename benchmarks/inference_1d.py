@@ -67,7 +67,7 @@ def main():
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "inference_1d.md"))
     a = ap.parse_args()
     over = [f"geometry.cells={a.cells}", "effects.bump_friction=false", "flow.nu_mean=0.2"]
-    scene = load_scene("microgravity-cell", over)
+    scene = load_scene("microgravity-cell-1d", over)
     model, params = model_from_scene(scene), params_from_scene(scene)
     col, be = "sqrtT_over_dU", forward.COUETTE_1D
     lines = [f"# Inference benchmarks (1D Couette cell)\n",

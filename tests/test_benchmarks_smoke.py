@@ -142,7 +142,7 @@ def test_quick_run_gradient_matches_central_difference(quick_run):
     from gasgrain.scenes.couette_model import params_from_scene
     from gasgrain.scenes.spec import load_scene
 
-    n_all = sum(x.size for x in jax.tree.leaves(params_from_scene(load_scene("microgravity-cell"))))
+    n_all = sum(x.size for x in jax.tree.leaves(params_from_scene(load_scene("microgravity-cell-1d"))))
     assert g["finite"] and g["n_params"] == n_all  # every parameter gets a derivative
     assert g["fd_rel"] < 1e-5
     assert g["cold_vs_warm"] < 1e-6  # same root, same implicit gradient

@@ -21,7 +21,7 @@ written (exit 3).
 [--delta 0.2] [--out DIR]`` — P1 Fig. 3 (:mod:`inference.fig3`): relative variation of the
 depth-averaged sqrt(T)/dU profile when R_diss changes by ±delta, re-solved and predicted to
 first order from implicit gradients, at the Fig. 2 conditions (default scene
-``microgravity-cell``). Writes ``fig3.png``, ``fig3.csv`` (columns ``nu_mean, r_over_d,
+``microgravity-cell-1d``). Writes ``fig3.png``, ``fig3.csv`` (columns ``nu_mean, r_over_d,
 sqrtT_over_dU, resolved_plus, resolved_minus, first_order_plus, first_order_minus``) and
 ``summary.json`` (per case: largest variation and largest re-solved vs first-order difference).
 """
@@ -157,7 +157,7 @@ def run_fig2(args) -> int:
 
 # --------------------------------------------------------------------------- fig3
 def _fig3_arguments(q) -> None:
-    q.add_argument("--scene", default="microgravity-cell", metavar="SCENE",
+    q.add_argument("--scene", default="microgravity-cell-1d", metavar="SCENE",
                    help="base scene (default %(default)s: P1 Fig. 2 conditions)")
     q.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one scene value, e.g. --set geometry.cells=32 (repeatable)")

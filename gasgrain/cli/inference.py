@@ -116,7 +116,8 @@ def load_cell(source, overrides):
         raise UserError(str(exc)) from None
     if getattr(scene.geometry, "dimensions", 1) != 1:
         raise UserError("geometry.dimensions=2: the inverse problems run on the 1D cell "
-                        "only for now (set geometry.dimensions=1)")
+                        "only for now (use the scene microgravity-cell-1d, or --set "
+                        "geometry.dimensions=1)")
     from ..scenes.couette_model import model_from_scene, params_from_scene
 
     return scene, model_from_scene(scene), params_from_scene(scene)

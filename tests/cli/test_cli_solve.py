@@ -89,7 +89,7 @@ def test_scenes_lists_builtins_one_line_each(capsys):
     assert len(lines) == len(names)
     for line, (name, description) in zip(lines, names.items()):
         assert line.startswith(name) and line.endswith(description)
-    assert "microgravity-cell" in names and "planar-couette" in names
+    assert "microgravity-cell-1d" in names and "planar-couette" in names
 
 
 def test_scenes_show_and_keys(capsys):
@@ -106,7 +106,7 @@ def test_scenes_show_and_keys(capsys):
 
 def test_solve_writes_profile_summary_plot(tmp_path, capsys, fake):
     out = tmp_path / "run"
-    rc, stdout, err = _run(capsys, "solve", "microgravity-cell", "--set", "material.e=0.9",
+    rc, stdout, err = _run(capsys, "solve", "microgravity-cell-1d", "--set", "material.e=0.9",
                            "--set", "flow.stokes=20", "--out", str(out))
     assert rc == 0
     scene, progress = fake.calls[0]
@@ -149,7 +149,7 @@ def test_solve_toml_file_dry(tmp_path, capsys, fake):
 
 def test_solve_2d_writes_fields(tmp_path, capsys, fake):
     out = tmp_path / "two"
-    rc, _, _ = _run(capsys, "solve", "microgravity-cell", "--set", "geometry.dimensions=2",
+    rc, _, _ = _run(capsys, "solve", "microgravity-cell-1d", "--set", "geometry.dimensions=2",
                     "--out", str(out))
     assert rc == 0
     names = sorted(p.name for p in out.iterdir())
@@ -172,9 +172,9 @@ def test_check_validates_without_solving(tmp_path, capsys, fake):
 
 def test_not_converged_writes_failure_json_only(tmp_path, capsys, fake):
     out = tmp_path / "fail"
-    _run(capsys, "solve", "microgravity-cell", "--out", str(out))  # an earlier good run
+    _run(capsys, "solve", "microgravity-cell-1d", "--out", str(out))  # an earlier good run
     fake.state["converged"] = False
-    rc, _, err = _run(capsys, "solve", "microgravity-cell", "--set", "flow.nu_mean=0.58",
+    rc, _, err = _run(capsys, "solve", "microgravity-cell-1d", "--set", "flow.nu_mean=0.58",
                       "--out", str(out))
     assert rc == 3
     assert [p.name for p in out.iterdir()] == ["failure.json"]  # stale profile files removed
@@ -190,13 +190,13 @@ def test_not_converged_writes_failure_json_only(tmp_path, capsys, fake):
 def test_nonfinite_profile_is_a_failure(tmp_path, capsys, fake):
     fake.state["nonfinite"] = True
     out = tmp_path / "nan"
-    rc, _, _ = _run(capsys, "solve", "microgravity-cell", "--out", str(out))
+    rc, _, _ = _run(capsys, "solve", "microgravity-cell-1d", "--out", str(out))
     assert rc == 3 and [p.name for p in out.iterdir()] == ["failure.json"]
 
 
 def test_solver_not_implemented_is_a_user_error(tmp_path, capsys, fake):
     fake.state["raise"] = NotImplementedError("2D cells are not available yet")
-    rc, _, err = _run(capsys, "solve", "microgravity-cell", "--out", str(tmp_path / "x"))
+    rc, _, err = _run(capsys, "solve", "microgravity-cell-1d", "--out", str(tmp_path / "x"))
     assert rc == 2 and "2D cells" in err and _leftovers(tmp_path) == []
 
 
@@ -214,7 +214,7 @@ BAD_SETS = [
 
 @pytest.mark.parametrize("override, fragment", BAD_SETS)
 def test_bad_scene_exits_2_and_writes_nothing(tmp_path, capsys, fake, override, fragment):
-    rc, _, err = _run(capsys, "solve", "microgravity-cell", "--set", override,
+    rc, _, err = _run(capsys, "solve", "microgravity-cell-1d", "--set", override,
                       "--out", str(tmp_path / "out"))
     assert rc == 2 and fragment in err
     assert len(err.strip().splitlines()) == 1
@@ -250,7 +250,7 @@ def test_real_solver_end_to_end(tmp_path, capsys):
     or exit 3 with failure.json only; never a traceback."""
     pytest.importorskip("gasgrain.scenes.couette", exc_type=ImportError)
     out = tmp_path / "real"
-    rc, _, _ = _run(capsys, "solve", "microgravity-cell", "--set", "geometry.cells=16",
+    rc, _, _ = _run(capsys, "solve", "microgravity-cell-1d", "--set", "geometry.cells=16",
                     "--out", str(out))
     names = sorted(p.name for p in out.iterdir())
     if rc == 0:

@@ -17,7 +17,7 @@ DILUTE = SET + ["--set", "flow.nu_mean=0.05"]
 @pytest.fixture(scope="module")
 def synth_file(tmp_path_factory):
     out = tmp_path_factory.mktemp("synth") / "profile.csv"
-    rc = main(["synth", "microgravity-cell", *DILUTE, "--noise", "0.02", "--seed", "4",
+    rc = main(["synth", "microgravity-cell-1d", *DILUTE, "--noise", "0.02", "--seed", "4",
                "--out", str(out)])
     assert rc == 0
     return out
@@ -42,7 +42,7 @@ def test_synth_writes_the_fit_format_labelled_simulated(synth_file):
 
 def test_fit_contract(synth_file, tmp_path, capsys):
     out = tmp_path / "fit"
-    rc = main(["fit", "microgravity-cell", str(synth_file), *DILUTE, "--param", "rdiss_scale",
+    rc = main(["fit", "microgravity-cell-1d", str(synth_file), *DILUTE, "--param", "rdiss_scale",
                "--init", "rdiss_scale=1.5", "--profile", "rdiss_scale", "--out", str(out)])
     assert rc == 0, capsys.readouterr().err
     doc = json.loads((out / "fit.json").read_text())
@@ -61,7 +61,7 @@ def test_fit_contract(synth_file, tmp_path, capsys):
 
 def test_sensitivity_contract(tmp_path, capsys):
     out = tmp_path / "sens"
-    rc = main(["sensitivity", "microgravity-cell", *SET, "--param", "rdiss_scale",
+    rc = main(["sensitivity", "microgravity-cell-1d", *SET, "--param", "rdiss_scale",
                "--param", "e", "--sweep", "flow.nu_mean=0.1:0.3:3", "--check-fd",
                "--out", str(out)])
     assert rc == 0, capsys.readouterr().err
@@ -90,24 +90,24 @@ def test_figure_fig3(tmp_path, capsys):
 
 
 BAD = [
-    (["sensitivity", "microgravity-cell", "--param", "bogus"], "bogus"),
-    (["sensitivity", "microgravity-cell"], "--param"),
-    (["sensitivity", "microgravity-cell", "--param", "e", "--sweep", "flow.stokes=1:2"],
+    (["sensitivity", "microgravity-cell-1d", "--param", "bogus"], "bogus"),
+    (["sensitivity", "microgravity-cell-1d"], "--param"),
+    (["sensitivity", "microgravity-cell-1d", "--param", "e", "--sweep", "flow.stokes=1:2"],
      "--sweep"),
-    (["sensitivity", "microgravity-cell", "--param", "e", "--sweep", "flow.stokes=-1:2:3:log"],
+    (["sensitivity", "microgravity-cell-1d", "--param", "e", "--sweep", "flow.stokes=-1:2:3:log"],
      "--sweep"),
-    (["sensitivity", "microgravity-cell", "--param", "e", "--sweep", "material.e=0.5:1.2:3"],
+    (["sensitivity", "microgravity-cell-1d", "--param", "e", "--sweep", "material.e=0.5:1.2:3"],
      "e=1.2"),
-    (["sensitivity", "microgravity-cell", "--param", "e", "--sweep", "geometry.cells=8:16:2"],
+    (["sensitivity", "microgravity-cell-1d", "--param", "e", "--sweep", "geometry.cells=8:16:2"],
      "geometry.cells"),
-    (["sensitivity", "microgravity-cell", "--set", "flow.stokes=inf", "--param", "rdiss_scale"],
+    (["sensitivity", "microgravity-cell-1d", "--set", "flow.stokes=inf", "--param", "rdiss_scale"],
      "rdiss_scale"),
-    (["sensitivity", "microgravity-cell", "--set", "material.e=2", "--param", "e"],
+    (["sensitivity", "microgravity-cell-1d", "--set", "material.e=2", "--param", "e"],
      "material.e"),
-    (["fit", "microgravity-cell", "MISSING.csv", "--param", "e"], "MISSING.csv"),
-    (["synth", "microgravity-cell", "--noise", "-0.1", "--out", "x.csv"], "--noise"),
-    (["synth", "microgravity-cell", "--noise", "0.1", "--out", "x.txt"], "--out"),
-    (["synth", "microgravity-cell", "--noise", "0.1", "--seed", "-3", "--out", "x.csv"],
+    (["fit", "microgravity-cell-1d", "MISSING.csv", "--param", "e"], "MISSING.csv"),
+    (["synth", "microgravity-cell-1d", "--noise", "-0.1", "--out", "x.csv"], "--noise"),
+    (["synth", "microgravity-cell-1d", "--noise", "0.1", "--out", "x.txt"], "--out"),
+    (["synth", "microgravity-cell-1d", "--noise", "0.1", "--seed", "-3", "--out", "x.csv"],
      "--seed"),
     (["figure", "fig3", "--delta", "1.5"], "--delta"),
     (["figure", "fig3", "--nu", "0.7"], "--nu"),
@@ -134,13 +134,13 @@ def test_fit_errors_on_bad_measured_file(tmp_path, capsys, synth_file):
     for k, (field, text) in enumerate(cases.items()):
         f = tmp_path / f"m{k}.csv"
         f.write_text(text)
-        rc = main(["fit", "microgravity-cell", str(f), "--param", "rdiss_scale",
+        rc = main(["fit", "microgravity-cell-1d", str(f), "--param", "rdiss_scale",
                    "--out", str(tmp_path / "o")])
         err = capsys.readouterr().err
         assert rc == 2 and field in err and "Traceback" not in err
     for extra, field in ((["--init", "e=1.5"], "e=1.5"), (["--profile", "e_w"], "--profile"),
                          (["--init", "stokes=3"], "--init")):
-        rc = main(["fit", "microgravity-cell", str(synth_file), "--param", "rdiss_scale",
+        rc = main(["fit", "microgravity-cell-1d", str(synth_file), "--param", "rdiss_scale",
                    "--param", "e", *extra, "--out", str(tmp_path / "o")])
         err = capsys.readouterr().err
         assert rc == 2 and field in err and "Traceback" not in err, err

@@ -22,7 +22,7 @@ BASE = ["geometry.cells=16", "effects.bump_friction=false"]
 
 @pytest.fixture(scope="module")
 def cell():
-    sc = load_scene("microgravity-cell", BASE)
+    sc = load_scene("microgravity-cell-1d", BASE)
     return model_from_scene(sc), params_from_scene(sc)
 
 
@@ -106,7 +106,7 @@ _SHARDED = textwrap.dedent("""
     from gasgrain.scenes.couette_model import model_from_scene, params_from_scene
     from inference import sensitivity
     assert len(jax.devices()) == 4, jax.devices()
-    sc = load_scene("microgravity-cell", %r)
+    sc = load_scene("microgravity-cell-1d", %r)
     model, params = model_from_scene(sc), params_from_scene(sc)
     sm = sensitivity.sensitivity_map(model, params, ["rdiss_scale", "e"], "nu_mean",
                                      np.linspace(0.05, 0.35, 7), progress=False)

@@ -19,7 +19,7 @@ NOISE = 0.02
 
 @pytest.fixture(scope="module")
 def cell():
-    sc = load_scene("microgravity-cell", BASE)
+    sc = load_scene("microgravity-cell-1d", BASE)
     return model_from_scene(sc), params_from_scene(sc)
 
 

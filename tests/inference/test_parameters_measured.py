@@ -12,7 +12,7 @@ from inference import measured, parameters as P
 
 @pytest.fixture(scope="module")
 def params():
-    return params_from_scene(load_scene("microgravity-cell"))
+    return params_from_scene(load_scene("microgravity-cell-1d"))
 
 
 def test_expand_and_resolve_names():

@@ -11,7 +11,7 @@ from gasgrain.scenes.couette_residual import initial_guess, make_residual
 from gasgrain.scenes.spec import load_scene
 
 
-def _solve(name="microgravity-cell", *overrides, cells=48):
+def _solve(name="microgravity-cell-1d", *overrides, cells=48):
     scene = load_scene(name, [f"geometry.cells={cells}", *overrides])
     res = solve_scene(scene)
     assert res.converged, res.failure
@@ -38,7 +38,7 @@ def test_power_imbalance_shrinks_at_second_order():
     errs = []
     ns = [12, 24, 48, 96]
     for n in ns:
-        b = _solve("microgravity-cell", *CHEAP, cells=n).summary["balances"]
+        b = _solve("microgravity-cell-1d", *CHEAP, cells=n).summary["balances"]
         errs.append(b["power_imbalance_rel"])
     slope = -np.polyfit(np.log(ns), np.log(errs), 1)[0]
     assert slope > 1.8, (errs, slope)
@@ -51,7 +51,7 @@ def test_planar_limit_of_annulus():
     # sigma/p(nu) of dense kinetic theory, so the limit needs a very large radius
     big = 1e7
     ann = _solve(
-        "microgravity-cell", "effects.curvature=false", f"geometry.r_inner={big}",
+        "microgravity-cell-1d", "effects.curvature=false", f"geometry.r_inner={big}",
         f"geometry.r_outer={big + gap}",
     )
     for col in ("nu", "sqrtT_over_dU", "us_over_dU"):
@@ -67,8 +67,8 @@ def test_mirror_symmetry_of_symmetric_planar_case():
 
 
 def test_gas_off_equals_large_stokes_limit():
-    dry = _solve("microgravity-cell", "flow.stokes=inf")
-    wet = _solve("microgravity-cell", "flow.stokes=1e9", "effects.gas_momentum=true")
+    dry = _solve("microgravity-cell-1d", "flow.stokes=inf")
+    wet = _solve("microgravity-cell-1d", "flow.stokes=1e9", "effects.gas_momentum=true")
     for col in ("nu", "sqrtT_over_dU", "us_over_dU"):
         np.testing.assert_allclose(wet.profile[col], dry.profile[col], rtol=1e-6, atol=1e-9)
 
@@ -82,7 +82,7 @@ def test_gas_lowers_temperature_in_the_dilute_cell():
 
 
 def _jaxpr_text(*overrides):
-    scene = load_scene("microgravity-cell", ["geometry.cells=8", *overrides])
+    scene = load_scene("microgravity-cell-1d", ["geometry.cells=8", *overrides])
     model, params = model_from_scene(scene), params_from_scene(scene)
     fn = make_residual(model)
     Y0, z0 = initial_guess(model, params)
@@ -102,7 +102,7 @@ def test_dry_scene_traces_no_gas_term():
 
 
 def test_gas_momentum_keeps_drag_slip_small_away_from_walls():
-    res = _solve("microgravity-cell", "effects.gas_momentum=true", cells=64)
+    res = _solve("microgravity-cell-1d", "effects.gas_momentum=true", cells=64)
     p = res.profile
     r = p["r_over_d"]
     slip = np.abs(p["ug_over_dU"] - p["us_over_dU"])
@@ -122,7 +122,7 @@ def test_gas_momentum_keeps_drag_slip_small_away_from_walls():
     ],
 )
 def test_hard_cases_converge_or_fail_cleanly(overrides):
-    scene = load_scene("microgravity-cell", ["geometry.cells=48", *overrides])
+    scene = load_scene("microgravity-cell-1d", ["geometry.cells=48", *overrides])
     res = solve_scene(scene)
     if res.converged:
         for v in res.profile.values():

@@ -36,7 +36,7 @@ from gasgrain.scenes.spec import load_scene
 from gasgrain.solver import RESULTS
 
 
-SCENE = ("microgravity-cell", [
+SCENE = ("microgravity-cell-1d", [
     "geometry.cells=24", "flow.nu_mean=0.3", "flow.stokes=100", "numerics.tol=1e-12",
     "effects.gas_dissipation=true", "effects.gas_momentum=false", "effects.bump_friction=true",
     "material.closures=jenkins_richman", "material.dissipation=jenkins_richman",

@@ -87,7 +87,7 @@ def _run_one(model, params, S, Y_exact, z_exact):
 
 @pytest.fixture(scope="module")
 def study():
-    scenes = [load_scene("microgravity-cell", [f"geometry.cells={n}", *OVERRIDES]) for n in CELLS]
+    scenes = [load_scene("microgravity-cell-1d", [f"geometry.cells={n}", *OVERRIDES]) for n in CELLS]
     models = [model_from_scene(sc) for sc in scenes]
     params = params_from_scene(scenes[0])
     params = eqx.tree_at(lambda p: p.nu_mean, params, jnp.asarray(_mms.exact_mean_nu(models[0])))

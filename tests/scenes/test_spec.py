@@ -19,7 +19,8 @@ from gasgrain.scenes import (
 from gasgrain.scenes import _toml, spec
 
 
-BUILTINS = ("microgravity-cell", "planar-couette", "microgravity-cell-dilute")
+BUILTINS = ("microgravity-cell", "microgravity-cell-1d", "planar-couette",
+            "microgravity-cell-dilute")
 
 
 # ---------------------------------------------------------------- built-in scenes
@@ -41,7 +42,7 @@ def test_microgravity_cell_is_p1_fig2():
     # (0.85, 0.1, 0.4) bumps and flat walls, solid fraction 40 %; St = 50 (P1 Fig. 3 text).
     s = load_scene("microgravity-cell")
     g = s.geometry
-    assert (g.kind, g.r_inner, g.r_outer, g.depth, g.dimensions) == ("annulus", 105, 114, 10, 1)
+    assert (g.kind, g.r_inner, g.r_outer, g.depth, g.dimensions) == ("annulus", 105, 114, 10, 2)
     assert (s.material.e, s.material.mu_f, s.material.beta0) == (0.95, 0.1, 0.4)
     assert (s.bumps.e, s.bumps.mu, s.bumps.beta0) == (0.85, 0.1, 0.4)
     assert (s.side_walls.e, s.side_walls.mu, s.side_walls.beta0) == (0.85, 0.1, 0.4)
@@ -54,8 +55,12 @@ def test_microgravity_cell_is_p1_fig2():
 
 
 def test_defaults_are_the_microgravity_cell():
-    # the built-in cell differs from the spec defaults (PHYSICS.md's) only in its g0
-    ref = load_scene("microgravity-cell")
+    # the built-in 1D cell differs from the spec defaults (PHYSICS.md's) only in its g0, and
+    # the 2D cell from the 1D one only in its dimensions
+    two = load_scene("microgravity-cell")
+    ref = load_scene("microgravity-cell-1d")
+    assert dataclasses.replace(two, name=ref.name, description=ref.description, geometry=dataclasses.replace(
+        two.geometry, dimensions=1)) == ref
     assert ref.material.g0 == "torquato" and Scene().material.g0 == "carnahan_starling"
     ref = dataclasses.replace(ref, material=dataclasses.replace(ref.material, g0="carnahan_starling"))
     assert dataclasses.replace(Scene(), name=ref.name, description=ref.description) == ref
