@@ -88,9 +88,18 @@ def side_wall_terms(model: Couette2DModel, params: Couette2DParams, s):
     with jax.named_scope("side_walls"):
         xi = v / jnp.sqrt(T_w)
         bc = lambda a: jnp.broadcast_to(a, xi.shape)  # noqa: E731  (flat.py needs equal ranks)
+        kw = {}
+        if model.side_model == "sliding":
+            # sgn(v) smoothed over the slip where the all-sticking stress (2/7)(1 + beta0)
+            # sqrt(2/pi) xi / (1 + e) N (PHYSICS.md §6.2) reaches the Coulomb limit mu N: below
+            # it contacts stick, so "all sliding" has no meaning there, and a sharper sign
+            # makes Newton cycle at the zero-slip line of the side walls.
+            xi_stick = 3.5 * params.mu_sw * (1.0 + params.e_sw) / (
+                (1.0 + params.beta0_sw) * jnp.sqrt(2.0 / jnp.pi))
+            kw["sign_width"] = jnp.maximum(xi_stick, 1e-2)
         s_ratio, d_ratio = flat_wall_ratios(
             xi, e_w=bc(params.e_sw), mu_w=bc(params.mu_sw), beta0_w=bc(params.beta0_sw),
-            model=model.side_model,
+            model=model.side_model, **kw,
         )
     S = N_w * s_ratio
     D = N_w * jnp.sqrt(T_w) * d_ratio

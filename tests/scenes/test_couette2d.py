@@ -206,3 +206,22 @@ def test_solve_scene_2d_outputs(cell, tmp_path):
     assert s["balances"]["torque_imbalance_rel"] < 1e-10
     c2.plot_fields(res, tmp_path / "fields.png")
     assert (tmp_path / "fields.png").stat().st_size > 0
+
+
+def test_sliding_side_walls_converge_and_match_coulomb_friction():
+    """The "sliding" side-wall model (S = mu N sgn v, JL97 Q) converges from the default
+    guess (its sgn is smoothed over the sticking range, see couette2d_residual), and where the
+    side-wall slip is large the wall shear stress is Coulomb's mu N."""
+    sc = _scene(8, 4, "side_walls.model=sliding")
+    model, params = model2d_from_scene(sc), params2d_from_scene(sc)
+    sol = c2.solve_couette2d(model, params)
+    assert sol.result == RESULTS.successful and int(sol.steps) <= 15
+    from gasgrain.scenes.couette2d_residual import residual_parts
+
+    side = residual_parts(sol.Y, sol.z[0], params, model)["side"]
+    v, S, N = (np.asarray(side[k])[:, 1:-1] for k in ("v", "S", "N_w"))
+    xi = np.abs(v) / np.sqrt(np.asarray(side["T_w"])[:, 1:-1])
+    big = xi > 5.0
+    assert big.any()
+    np.testing.assert_allclose(np.abs(S[big]) / N[big], 0.1, rtol=0.02)
+    assert np.all(np.sign(S[big]) == np.sign(v[big]))
