@@ -132,10 +132,13 @@ def test_handwritten_lm_agrees_with_optimistix(cell, truth):
     model, params = cell
     data = _data(cell, 4)
     st = (truth.Y, truth.z)
+    # tol 1e-9, not the default 1e-10: optimistix's Cauchy termination also needs the chi2
+    # change below rtol |chi2|, which round-off in the steady state (~1e-15) can keep it from
+    # certifying at 1e-10 (it then runs to max_steps at the same optimum)
     lm = fit.fit_profile(model, params, data, ["rdiss_scale"], init={"rdiss_scale": 1.3},
-                         state=st)
+                         state=st, tol=1e-9)
     ox = fit.fit_profile(model, params, data, ["rdiss_scale"], init={"rdiss_scale": 1.3},
-                         state=st, method="optimistix")
+                         state=st, method="optimistix", tol=1e-9)
     assert lm.converged and ox.converged, ox.message
     np.testing.assert_allclose(ox.values, lm.values, rtol=1e-6)
     np.testing.assert_allclose(ox.stderr, lm.stderr, rtol=1e-6)
