@@ -172,15 +172,33 @@ def test_gradients_match_central_differences(cell):
         np.testing.assert_allclose(float(get(g)), fd, rtol=2e-5, atol=1e-9)
 
 
-def test_hard_case_fails_cleanly_or_converges(cell):
-    """A near-jammed cell (nu_mean 0.58, very dissipative walls): never NaN."""
+HARD_2D = {
+    # the hard cases of the 1D cell, as parameter changes of the compiled 2D model
+    "near packing, very dissipative side walls": dict(nu_mean=0.58, e_sw=0.3, mu_sw=0.8),
+    "dilute": dict(nu_mean=0.02),
+    "nearly elastic": dict(e=0.999, mu_f=0.0, e_w=0.999, e_sw=0.999, mu_sw=0.0),
+    "large slip (nearly smooth, elastic bumps)": dict(e_w=0.99, beta0_w=-0.99),
+    "fast side walls": dict(side_speed=0.5),
+}
+
+
+@pytest.mark.parametrize("case", list(HARD_2D))
+def test_hard_cases_converge_or_fail_cleanly(cell, case):
+    """Converge, or stop with finite state and a diagnosis (the CLI's exit 3); never NaN."""
     _, model, params, _ = cell
-    p = eqx.tree_at(lambda q: (q.base.nu_mean, q.e_sw, q.mu_sw),
-                    params, (_f64(0.58), _f64(0.3), _f64(0.8)))
+    p = params
+    for key, val in HARD_2D[case].items():
+        get = (lambda k: (lambda q: getattr(q, k)))(key) if hasattr(p, key) else \
+            (lambda k: (lambda q: getattr(q.base, k)))(key)
+        p = eqx.tree_at(get, p, _f64(val))
     s = c2.solve_couette2d(model, p)
     assert np.all(np.isfinite(np.asarray(s.Y))) and np.all(np.isfinite(np.asarray(s.z)))
     assert np.isfinite(float(s.residual_norm))
-    if s.result != RESULTS.successful:
+    if s.result == RESULTS.successful:
+        F_loc, F_glob = make_residual(model)(s.Y, s.z, p)
+        assert float(jnp.max(jnp.abs(F_loc))) < 1e-8
+        assert int(s.steps) <= 30
+    else:
         rep = c2._failure_report(model, p, s, make_residual(model))
         assert rep["residual_history"] and rep["dominant_equation"]
 
