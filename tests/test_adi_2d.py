@@ -9,10 +9,7 @@ without bump friction (cheap to compile).
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -24,18 +21,7 @@ from gasgrain.scenes.couette2d import solve_couette2d
 from gasgrain.scenes.couette2d_residual import initial_guess, make_residual, ptc_mask
 
 
-ROOT = Path(__file__).resolve().parents[1]
-BENCH = ROOT / "benchmarks"
-
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(f"_bench_{name}", BENCH / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    if str(BENCH) not in sys.path:
-        sys.path.insert(0, str(BENCH))
-    sys.modules[spec.name] = mod  # dataclasses resolve string annotations through it
-    spec.loader.exec_module(mod)
-    return mod
+from ._bench import load_benchmark as _load
 
 
 adi = _load("adi_2d")

@@ -10,9 +10,7 @@ within float32 round-off of float64), not against printed numbers.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -21,18 +19,7 @@ import jax.numpy as jnp
 import pytest
 
 
-ROOT = Path(__file__).resolve().parents[1]
-BENCH = ROOT / "benchmarks"
-
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(f"_bench_{name}", BENCH / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    if str(BENCH) not in sys.path:
-        sys.path.insert(0, str(BENCH))
-    sys.modules[spec.name] = mod  # dataclasses resolve string annotations through it
-    spec.loader.exec_module(mod)
-    return mod
+from ._bench import BENCH, load_benchmark as _load
 
 
 def _snapshot(folder: Path):
