@@ -2,14 +2,18 @@
 
 Measured in ONE run on one machine, as separate processes (what a user waits for):
 
-- ``python -c "import gasgrain"`` (the floor: Python, JAX and gasgrain imports);
+- ``python -c "import gasgrain"`` (the floor the issue names; since ``import gasgrain``
+  loads no JAX, about 0.03 s: Python alone) and ``python -c "import gasgrain.scenes.couette.
+  solve, gasgrain.cli.main"`` (the *solve stack*: JAX, equinox, the solvers and the CLI --
+  what any solve must import; the floor in the sense of the issue, whose ``import gasgrain``
+  loaded all of that);
 - ``gasgrain solve microgravity-cell-1d``: cold (empty cache), then warm with other
   ``flow.stokes`` values (run-time values change, the programs do not);
 - ``gasgrain solve microgravity-cell`` at 24 x 8 (2D), cold then warm;
 - ``gasgrain figure fig2`` on a small grid (two Stokes numbers), cold then warm;
 - with ``--before DIR``: the same commands with the code of DIR (no cache: every run compiles).
 
-Ratios are against the bare import measured in the same run (best of ``--repeats``); the
+Ratios are against the imports measured in the same run (best of ``--repeats``); the
 machine is shared, so absolute seconds are noise.
 
     .venv/bin/python benchmarks/compile_cli.py [--before /path/to/old/checkout] [--repeats 3]
@@ -35,7 +39,8 @@ sys.path.insert(0, str(HERE))
 from _common import RESULTS_DIR, machine_info, machine_markdown, write_text_atomic  # noqa: E402
 
 
-SOLVE_1D = ["solve", "microgravity-cell-1d"]
+SOLVE_1D = ["solve", "microgravity-cell-1d", "--allow-packing"]  # Fig. 2 cell: nu at packing
+STACK = "import gasgrain.scenes.couette.solve, gasgrain.cli.main"
 SOLVE_2D = ["solve", "microgravity-cell", "--set", "geometry.cells=24", "--set",
             "geometry.cells_z=8"]
 FIG2 = ["figure", "fig2", "--set", "geometry.cells=24", "--set", "geometry.cells_z=8",
@@ -50,8 +55,11 @@ def _run(src: Path, argv, cache: Path | None, out: Path) -> tuple[float, str]:
     else:
         env.pop("GASGRAIN_NO_CACHE", None)
         env["GASGRAIN_CACHE_DIR"] = str(cache)
-    cmd = [sys.executable, "-c", "import gasgrain"] if argv is None else \
-        [sys.executable, "-m", "gasgrain", *argv, "--out", str(out)]
+    if isinstance(argv, str):
+        cmd = [sys.executable, "-c", argv]
+    else:
+        cmd = [sys.executable, "-c", "import gasgrain"] if argv is None else \
+            [sys.executable, "-m", "gasgrain", *argv, "--out", str(out)]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=3600,
                           cwd=str(out.parent))
@@ -78,6 +86,7 @@ def main() -> None:
     rows, notes = [], []
     try:
         imp = min(_run(ROOT, None, None, out)[0] for _ in range(a.repeats))
+        stack = min(_run(ROOT, STACK, None, out)[0] for _ in range(a.repeats))
         cases = [("solve 1D (64 cells)", SOLVE_1D, "flow.stokes"),
                  ("solve 2D (24 x 8)", SOLVE_2D, "flow.stokes")]
         if not a.skip_fig2:
@@ -98,7 +107,7 @@ def main() -> None:
             if a.before is not None:
                 before = min(_run(a.before, argv + (["--set", f"{key}={80 + r}"] if key else []),
                                   None, out)[0] for r in range(max(1, a.repeats - 1)))
-            entries = len(list(cache.glob("*-cache")))
+            entries = len(list(cache.glob("*-cache"))) + len(list(cache.glob("programs/*.xla")))
             rows.append((label, cold, min(warm), nocache, before, entries, noted, warm_noted))
             print(rows[-1], file=sys.stderr, flush=True)
     finally:
@@ -110,17 +119,19 @@ def main() -> None:
               f"- best of {a.repeats} (warm runs each with another flow.stokes); separate "
               "processes; XLA_FLAGS unset", "- the machine is shared with other jobs: compare "
               "the ratios of the same run, not the seconds", "",
-              f"`python -c \"import gasgrain\"`: **{imp:.2f} s** (the floor, 1.0x)", ""]
-    hdr = ["command", "cold s", "warm s", "warm / import", "no cache s", "no cache / import"]
+              f"`python -c \"import gasgrain\"`: **{imp:.2f} s** (loads no JAX)",
+              f"`python -c \"{STACK}\"` (the solve stack): **{stack:.2f} s**", ""]
+    hdr = ["command", "cold s", "warm s", "warm / import gasgrain", "warm / solve stack",
+           "no cache s", "no cache / stack"]
     if a.before is not None:
-        hdr += ["before s", "before / import", "before / warm"]
+        hdr += ["before s", "before / stack", "before / warm"]
     hdr += ["cache entries", "note cold", "note warm"]
     lines += ["| " + " | ".join(hdr) + " |", "| :--- " + "| ---: " * (len(hdr) - 1) + "|"]
     for label, cold, warm, nocache, before, entries, noted, warm_noted in rows:
-        cells = [label, f"{cold:.2f}", f"{warm:.2f}", f"**{warm / imp:.1f}x**", f"{nocache:.2f}",
-                 f"{nocache / imp:.1f}x"]
+        cells = [label, f"{cold:.2f}", f"{warm:.2f}", f"{warm / imp:.1f}x",
+                 f"**{warm / stack:.1f}x**", f"{nocache:.2f}", f"{nocache / stack:.1f}x"]
         if a.before is not None:
-            cells += [f"{before:.2f}", f"{before / imp:.1f}x", f"{before / warm:.1f}x"]
+            cells += [f"{before:.2f}", f"{before / stack:.1f}x", f"{before / warm:.1f}x"]
         cells += [str(entries), "yes" if noted else "no", "yes" if warm_noted else "no"]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", *notes]

@@ -6,14 +6,20 @@ cell, so each cold process costs a few seconds of compilation):
 1. cold: compiles, says so once on stderr, writes cache entries;
 2. another ``flow.stokes`` (a run-time value): compiles nothing new (no new entry) and says
    nothing extra -- which also proves that no parameter is baked into the programs;
-3. another ``geometry.cells`` and 4. an effect switched off (model structure): new entries.
+3. another ``numerics.tol`` (a run-time value of the scene driver's solver): likewise;
+4. another ``geometry.cells`` and 5. an effect switched off (model structure): new entries.
 
-Cost: four subprocess solves, about 40 s on a loaded 2-core machine (two of them warm).
+Besides JAX's cache entries, the scene driver stores its compiled executables
+(:mod:`gasgrain.executables`, ``programs/`` in the cache directory): a warm run loads them and
+neither traces nor compiles (``summary.json``'s ``timing.programs``).
+
+Cost: five subprocess solves, about 40 s on a loaded 2-core machine (two of them warm).
 """
 
 from __future__ import annotations
 
 import io
+import json
 import os
 import subprocess
 import sys
@@ -34,6 +40,14 @@ def _entries(cache: Path) -> set[str]:
     return {p.name for p in cache.glob("*-cache")} if cache.is_dir() else set()
 
 
+def _programs(cache: Path) -> set[str]:
+    return {p.name for p in (cache / "programs").glob("*.xla")}
+
+
+def _timing(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())["timing"]["programs"]
+
+
 def _solve(cache: Path, out: Path, *sets: str, extra_env=None):
     env = dict(os.environ, GASGRAIN_CACHE_DIR=str(cache), MPLBACKEND="Agg")
     env.pop("GASGRAIN_NO_CACHE", None)
@@ -46,7 +60,7 @@ def _solve(cache: Path, out: Path, *sets: str, extra_env=None):
                           timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
-    return proc.stderr, _entries(cache)
+    return proc.stderr, _entries(cache), _programs(cache), _timing(out)
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +69,7 @@ def chain(tmp_path_factory):
     cache = tmp / "jax-cache"
     runs = {}
     for name, sets in (("cold", ("flow.stokes=50",)), ("stokes", ("flow.stokes=120",)),
+                       ("tol", ("flow.stokes=50", "numerics.tol=1e-9")),
                        ("cells", ("flow.stokes=50", "geometry.cells=12")),
                        ("effect", ("flow.stokes=50", "effects.bump_friction=false"))):
         runs[name] = _solve(cache, tmp / name, *sets)
@@ -62,25 +77,32 @@ def chain(tmp_path_factory):
 
 
 def test_cold_run_compiles_announces_once_and_fills_the_cache(chain):
-    err, entries = chain["cold"]
+    err, entries, programs, timing = chain["cold"]
     assert err.count(NOTE) == 1, err
     assert "later runs reuse it" in err
     assert err.index(NOTE) < err.index("converged") if "converged" in err else True
     assert entries  # something was written
+    assert programs and timing["compiled"] == timing["stored"] == len(programs) > 0
+    assert timing["loaded"] == 0
 
 
-def test_new_parameter_value_is_a_cache_hit(chain):
-    """flow.stokes is a run-time value: the second process compiles nothing new."""
-    err, entries = chain["stokes"]
-    assert entries == chain["cold"][1], "a parameter value changed the compiled programs"
+@pytest.mark.parametrize("run", ["stokes", "tol"])
+def test_new_run_time_value_is_a_cache_hit(chain, run):
+    """flow.stokes and numerics.tol are run-time values: the second process compiles nothing
+    new, and loads the driver's executables instead of tracing them."""
+    err, entries, programs, timing = chain[run]
+    assert entries == chain["cold"][1], f"{run} changed the compiled programs"
+    assert programs == chain["cold"][2]
+    assert timing["compiled"] == 0 and timing["loaded"] == len(programs), timing
     assert NOTE not in err, err
 
 
 @pytest.mark.parametrize("run", ["cells", "effect"])
 def test_new_model_structure_compiles_again(chain, run):
-    err, entries = chain[run]
-    before = chain["stokes" if run == "cells" else "cells"][1]
-    assert entries > before  # strictly more entries: new programs were compiled and kept
+    err, entries, programs, timing = chain[run]
+    before = chain["tol" if run == "cells" else "cells"]
+    assert entries > before[1]  # strictly more entries: new programs were compiled and kept
+    assert programs > before[2] and timing["compiled"] > 0
     assert err.count(NOTE) == 1, err
 
 

@@ -111,13 +111,21 @@ class CouetteModel:
     side_contact_model: str = "spin_fluctuation"
 
     @property
-    def key(self) -> tuple:
+    def structure_key(self) -> tuple:
+        """What a compiled program of this model depends on: grids, closures, effects, wall
+        models, Newton step limit and dtype -- not the tolerance, which the scene driver's
+        compiled solver takes as a run-time argument (:mod:`.solve`)."""
         g = self.grid
         k = (g.kind, tuple(g.faces.tolist()), self.kt, self.effects, self.theta_b,
-             self.gas_viscosity_model, self.tol, self.max_steps, self.dtype,
-             self.bump_contact_model)
+             self.gas_viscosity_model, self.max_steps, self.dtype, self.bump_contact_model)
         return k + (("2d", self.nz, self.depth, self.side_model, self.side_contact_model)
                     if self.nz else ())
+
+    @property
+    def key(self) -> tuple:
+        """:attr:`structure_key` and the tolerance: equal keys, equal models (programs that
+        bake ``tol`` in, e.g. the jitted steady states of ``inference``, are cached on it)."""
+        return self.structure_key + (self.tol,)
 
     def __hash__(self):
         return hash(self.key)

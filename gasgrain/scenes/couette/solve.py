@@ -95,53 +95,154 @@ def residual_parts(Y, Lam, params: CouetteParams, model: CouetteModel) -> dict:
     return residual_module(model).residual_parts(Y, Lam, params, model)
 
 
-def solver_settings(tol: float, max_steps: int, n_cells: int, mask):
+def solver_settings(tol, max_steps: int, n_cells: int, mask):
     """Newton settings: scaled max-norm tolerances and pseudo-transient continuation (SER),
     which behaves as plain Newton once the residual has fallen (quadratic end game).
 
     The scaled residual cannot fall below ~3 eps n**2 (round-off of the flux differences
     across ``n_cells``), so the tolerance is floored there: 4e-9 at n = 2048, below 1e-10
-    for n < 300.
+    for n < 300. ``tol`` may be a traced value (the driver's compiled solver takes it as an
+    argument, so changing ``numerics.tol`` compiles nothing new).
     """
-    tol = max(tol, 1e-15 * n_cells**2)
+    floor = 1e-15 * n_cells**2
+    tol = max(tol, floor) if isinstance(tol, (int, float)) else jnp.maximum(tol, floor)
     return dict(rtol=tol, atol=tol, max_steps=max_steps, ptc_dt0=PTC_DT0, ptc_mask=mask)
 
 
-def _solver_kwargs(model: CouetteModel):
+def _solver_kwargs(model: CouetteModel, tol=None):
     res = residual_module(model)
-    kw = solver_settings(model.tol, model.max_steps, max(model.grid.n, model.nz),
-                         res.ptc_mask(model))
+    kw = solver_settings(model.tol if tol is None else tol, model.max_steps,
+                         max(model.grid.n, model.nz), res.ptc_mask(model))
     if model.nz:
         kw.update(linear_solver="krylov", pattern=model.jacobian_pattern())
     return kw
 
 
-def build_solver(fn, guess_fn, kw):
-    """``(fn, run, guess)``: jitted solve ``run(params, Y0, z0, dt0)`` (the pseudo time step
-    is traced, so cold and warm starts share one executable) and jitted initial guess."""
+_RESIDUALS: dict = {}
 
-    @jax.jit
+
+def _residual(model: CouetteModel):
+    """The model's residual function, built once per model structure: every trace of it
+    (steady states, implicit derivatives, diagnostics) reuses one Python function, so the
+    nested jits inside the solver find their traces again."""
+    fn = _RESIDUALS.get(model.structure_key)
+    if fn is None:
+        fn = _RESIDUALS[model.structure_key] = make_residual(model)
+    return fn
+
+
+_SOLUTION_FIELDS = ("Y", "z", "result", "steps", "residual_norm", "residual_history",
+                    "linear_iterations", "jacobian_refreshes")
+
+
+def _solution_record(sol) -> dict:
+    return {k: (sol.result._value if k == "result" else getattr(sol, k))
+            for k in _SOLUTION_FIELDS}
+
+
+def _solution(d: dict):
+    """The :class:`gasgrain.solver.NewtonSolution` of a record of the compiled solver
+    (without the Jacobian at the root, which the driver's callers do not use)."""
+    result = jax.tree.unflatten(jax.tree.structure(_solver.RESULTS.successful), [d["result"]])
+    return _solver.NewtonSolution(
+        Y=d["Y"], z=d["z"], result=result, steps=d["steps"], residual_norm=d["residual_norm"],
+        residual_history=d["residual_history"], linear_iterations=d["linear_iterations"],
+        jacobian_refreshes=d["jacobian_refreshes"], jacobian=None)
+
+
+class _Programs:
+    """The compiled programs of one model structure (:attr:`CouetteModel.structure_key`),
+    each a :class:`gasgrain.executables.Program`: traced and compiled once per process, and
+    kept on disk when the compilation cache is on, so a later run neither traces nor compiles
+    them. Every run-time value is an argument: parameters, initial state, pseudo time step
+    and tolerance.
+
+    - ``newton(params, Y0, z0, dt0, tol)``: the damped Newton / Newton-Krylov solve;
+    - ``guess(params)``: the shear-estimate initial guess;
+    - ``from_1d(params, Y1, z1)`` (2D): the 1D profile extended in z;
+    - ``post(params, Y, z)``: everything :func:`solve_scene` and :func:`continuation` read
+      from a converged state (profile columns, wall slip and temperature, balances) in one
+      program instead of some hundred small eager ones.
+    """
+
+    def __init__(self, model: CouetteModel):
+        from ...executables import Program
+
+        fn = _residual(model)
+        key = model.structure_key
+
+        def newton(params, Y0, z0, dt0, tol):
+            kw = {**_solver_kwargs(model, tol), "ptc_dt0": dt0}
+            return _solution_record(_solver.solve_structured(fn, Y0, z0, params, **kw))
+
+        def guess(params):
+            Y, z = initial_guess(model, params)
+            return dict(Y=Y, z=z)
+
+        self.fn = fn
+        self.newton = Program("couette.newton", newton, key)
+        self.guess = Program("couette.guess", guess, key)
+        self.post = Program("couette.post", lambda p, Y, z: _post_record(model, p, Y, z), key)
+        if model.nz:
+            def from_1d(params, Y1, z1):
+                Y, z = residual2d.initial_guess(model, params, Y1, z1)
+                return dict(Y=Y, z=z)
+
+            self.from_1d = Program("couette.from_1d", from_1d, key)
+
+
+_PROGRAMS: dict = {}
+
+
+def _programs(model: CouetteModel) -> _Programs:
+    p = _PROGRAMS.get(model.structure_key)
+    if p is None:
+        p = _PROGRAMS[model.structure_key] = _Programs(model)
+    return p
+
+
+def _tol(model: CouetteModel):
+    return jnp.asarray(model.tol, model.dtype)
+
+
+def build_solver(fn, guess_fn, kw):
+    """``(fn, run, guess)``: jitted solve ``run(params, Y0, z0, dt0)`` and jitted initial
+    guess of a residual ``fn`` with solver settings ``kw`` (the pseudo time step is traced,
+    so cold and warm starts share one executable). The scene driver itself uses
+    :class:`_Programs`; this stays for code that brings its own residual."""
+    from ...compilation import jit
+
+    @jit
     def run(params, Y0, z0, dt0):
         return _solver.solve_structured(fn, Y0, z0, params, **{**kw, "ptc_dt0": dt0})
 
-    return fn, run, jax.jit(guess_fn)
+    return fn, run, jit(guess_fn)
 
 
-@functools.lru_cache(maxsize=32)
 def _compiled(model: CouetteModel):
-    """Jitted residual, solver and initial guess of one model structure (cached on
-    :attr:`CouetteModel.key`; parameters and the pseudo time step are traced)."""
-    return build_solver(make_residual(model), lambda params: initial_guess(model, params),
-                        _solver_kwargs(model))
+    """``(fn, run, guess)`` of one model structure: the residual, the solve
+    ``run(params, Y0, z0, dt0, tol=model.tol) -> NewtonSolution`` and the initial guess
+    ``guess(params) -> (Y0, z0)``, all served by :class:`_Programs`."""
+    progs = _programs(model)
+
+    def run(params, Y0, z0, dt0, tol=None):
+        tol = _tol(model) if tol is None else jnp.asarray(tol, model.dtype)
+        return _solution(progs.newton(params, Y0, z0, jnp.asarray(dt0, model.dtype), tol))
+
+    def guess(params):
+        d = progs.guess(params)
+        return d["Y"], d["z"]
+
+    return progs.fn, run, guess
 
 
 def _ok(sol) -> bool:
     return bool(sol.result == _solver.RESULTS.successful)
 
 
-@functools.partial(jax.jit, static_argnums=0)
 def _from_1d(model, params, Y1, z1):
-    return residual2d.initial_guess(model, params, Y1, z1)
+    d = _programs(model).from_1d(params, Y1, z1)
+    return d["Y"], d["z"]
 
 
 def solve_couette_with_guess(model: CouetteModel, params: CouetteParams, Y0=None, z0=None):
@@ -229,7 +330,7 @@ def steady_state_with_info(model: CouetteModel, params: CouetteParams, Y0=None, 
     converged, else from the shear estimate with a cold pseudo-time start (``jnp.where``).
     """
     _check_precision(model)
-    fn = make_residual(model)
+    fn = _residual(model)
     kw = _solver_kwargs(model)
     if Y0 is not None:
         kw["ptc_dt0"] = PTC_DT0_WARM
@@ -262,7 +363,7 @@ def root_state(model: CouetteModel, params: CouetteParams, Y, z):
     of ``params``: the implicit derivatives of :func:`steady_state` without the Newton loop
     (one Jacobian assembly and factorisation at the root, shared by every tangent)."""
     kw = _solver_kwargs(model)
-    return _solver.implicit_root(make_residual(model), Y, z, params, kw.get("pattern"))
+    return _solver.implicit_root(_residual(model), Y, z, params, kw.get("pattern"))
 
 
 def _state(model, params, Y, z):
@@ -323,6 +424,37 @@ class CouetteResult:
     validity: object = None
 
 
+def _post_record(model, params, Y, z) -> dict:
+    """Flat record of what the scene driver reads from a converged state (one program):
+    ``obs.*`` the observables (2D: fields), ``profile.*`` (2D) their depth averages,
+    ``wall.v`` / ``wall.T_w`` the bumpy walls' slip and temperature, ``side.v`` (2D) the side
+    walls' slip, ``balance.*`` the torque and power audit (:func:`.audit.balances`)."""
+    obs = dict(observables(model, params, Y, z))
+    out = {f"profile.{k}": v for k, v in obs.pop("profile", {}).items()}
+    out.update({f"obs.{k}": v for k, v in obs.items()})
+    parts = residual_parts(Y, z[0], params, model)
+    out["wall.v"], out["wall.T_w"] = parts["wall"]["v"], parts["wall"]["T_w"]
+    if model.nz:
+        out["side.v"] = parts["side"]["v"]
+    out.update({f"balance.{k}": v for k, v in balances(Y, z, params, model).items()})
+    return out
+
+
+def _post(model, params, Y, z) -> dict:
+    """:func:`_post_record` as NumPy arrays, from the model's compiled ``post`` program;
+    keys ``profile`` and ``fields`` (2D; None in 1D) hold the column dicts."""
+    rec = {k: np.asarray(v) for k, v in _programs(model).post(params, Y, z).items()}
+    obs = {k[4:]: v for k, v in rec.items() if k.startswith("obs.")}
+    if model.nz:
+        prof = {k[8:]: v for k, v in rec.items() if k.startswith("profile.")}
+        fields = obs
+    else:
+        prof, fields = obs, None
+    return dict(profile=prof, fields=fields, wall=dict(v=rec["wall.v"], T_w=rec["wall.T_w"]),
+                side_v=rec.get("side.v"),
+                balances={k[8:]: float(v) for k, v in rec.items() if k.startswith("balance.")})
+
+
 def _validity(scene, model, wall, prof, fields):
     """The validity block of a converged solution (:func:`gasgrain.scenes.validity.
     assess_scene`), with the bumpy walls' slip / sqrt(T) (per wall cell along z in 2D)."""
@@ -336,14 +468,18 @@ def _validity(scene, model, wall, prof, fields):
 
 
 def _precompile(model, params):
-    """Compile the executables :func:`solve_robust` will call (timed apart from the solve)."""
-    fn, run, guess = _compiled(model)
-    Y0, z0 = guess(params)
-    run.lower(params, Y0, z0, jnp.asarray(PTC_DT0)).compile()
+    """Compile (or load from the cache) the programs :func:`solve_scene` will call, timed
+    apart from the solve."""
+    progs = _programs(model)
+    g = progs.guess(params)
+    dt0 = jnp.asarray(PTC_DT0, model.dtype)
+    progs.newton.prepare(params, g["Y"], g["z"], dt0, _tol(model))
+    progs.post.prepare(params, g["Y"], g["z"])
     if model.nz:
-        _precompile(model.radial(), params)
-        Y1, z1 = _compiled(model.radial())[2](params)
-        _from_1d(model, params, Y1, z1)
+        radial = model.radial()
+        g1 = _programs(radial).guess(params)
+        _programs(radial).newton.prepare(params, g1["Y"], g1["z"], dt0, _tol(radial))
+        progs.from_1d.prepare(params, g1["Y"], g1["z"])
 
 
 def _failure(model, params, sol, fn, cont) -> dict:
@@ -369,10 +505,14 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
             "numerics.precision = float32 is available only in the benchmarks so far"
             " (steady solves run in float64)"
         )
+    from ...executables import stats
+
     model, params = model_from_scene(scene), params_from_scene(scene)
+    before = stats()
     t0 = time.perf_counter()
     _precompile(model, params)
     compile_s = time.perf_counter() - t0
+    programs = {k: v - before[k] for k, v in stats().items()}
     t0 = time.perf_counter()
     sol, path, guess_info = solve_robust(model, params, with_info=True)
     cont = guess_info.pop("continuation", None)
@@ -406,31 +546,24 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
     summary.update(
         effects=dataclasses.asdict(model.effects),
         stokes_continuation=path,
-        timing=dict(compile_s=compile_s, solve_s=solve_s),
+        timing=dict(compile_s=compile_s, solve_s=solve_s, programs=programs),
     )
-    fn = make_residual(model)
+    fn = _residual(model)
     if not converged:
         summary["warnings"] = []
         summary["validity"] = None
         return CouetteResult(converged=False, profile={}, summary=summary,
                              failure=_failure(model, params, sol, fn, cont))
-    obs = {k: v for k, v in observables(model, params, sol.Y, sol.z).items()}
-    fields = None
-    if model.nz:
-        prof = {k: np.asarray(v) for k, v in obs.pop("profile").items()}
-        fields = {k: np.asarray(v) for k, v in obs.items()}
-    else:
-        prof = {k: np.asarray(v) for k, v in obs.items()}
-    parts = residual_parts(sol.Y, sol.z[0], params, model)
-    wall = parts["wall"]
+    post = _post(model, params, sol.Y, sol.z)
+    prof, fields, wall = post["profile"], post["fields"], post["wall"]
     validity = _validity(scene, model, wall, prof, fields)
     summary["validity"] = validity.block
     summary["warnings"] = validity.warnings
-    summary["balances"] = {k: float(v) for k, v in balances(sol.Y, sol.z, params, model).items()}
+    summary["balances"] = post["balances"]
     if model.nz:
-        v = np.asarray(wall["v"])[:, 1:-1]
+        v = wall["v"][:, 1:-1]
         summary["wall_slip_over_dU"] = dict(inner=float(v[0].mean()), outer=float(v[1].mean()))
-        vs = np.asarray(parts["side"]["v"])[:, 1:-1]
+        vs = post["side_v"][:, 1:-1]
         summary["side_wall_slip_over_dU"] = dict(bottom_max=float(np.abs(vs[0]).max()),
                                                  top_max=float(np.abs(vs[1]).max()))
     else:
@@ -467,14 +600,9 @@ def continuation(scene, key: str, values, progress: bool = True):
         prof, fields, validity = {}, None, None
         if ok:
             Y, z = sol.Y, sol.z
-            obs = observables(model, params, sol.Y, sol.z)
-            if model.nz:
-                prof = {k: np.asarray(a) for k, a in obs.pop("profile").items()}
-                fields = {k: np.asarray(a) for k, a in obs.items()}
-            else:
-                prof = {k: np.asarray(a) for k, a in obs.items()}
-            wall = residual_parts(sol.Y, sol.z[0], params, model)["wall"]
-            validity = _validity(sc, model, wall, prof, fields)
+            post = _post(model, params, sol.Y, sol.z)
+            prof, fields = post["profile"], post["fields"]
+            validity = _validity(sc, model, post["wall"], prof, fields)
         summary = dict(value=v, newton_iterations=int(sol.steps),
                        validity=None if validity is None else validity.block)
         if model.nz:
