@@ -11,6 +11,7 @@ shape ``(k,)``; it never imports physics (STYLE §4.2).
 """
 
 from .block_tridiagonal import (
+    BlockTridiagonalInverse as BlockTridiagonalInverse,
     BlockTridiagonalLU as BlockTridiagonalLU,
     BorderedLU as BorderedLU,
     factor_block_tridiagonal as factor_block_tridiagonal,
@@ -34,6 +35,7 @@ from .structured_jacobian import (
 __all__ = [
     "RESULTS",
     "BlockPattern",
+    "BlockTridiagonalInverse",
     "BlockTridiagonalLU",
     "BorderedBlockTridiagonal",
     "BorderedLU",

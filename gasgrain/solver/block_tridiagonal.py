@@ -21,6 +21,32 @@ per solve with ``r`` right-hand sides; the sweeps are ``jax.lax.scan`` loops (Go
 :math:`A^T x = b` reuses the factors: :math:`\mathcal{U}^T w = b`, then
 :math:`\mathcal{L}^T x = w` (``lu_solve(..., trans=1)`` on each :math:`\hat D_i`).
 
+Small blocks (``m <= SMALL_BLOCK``, the 1D cells: m = 3 or 4): explicit block inverses and
+log-depth solves
+---------------------------------------------------------------------------------------------
+The sweeps above are sequential: ``n`` dependent steps, each a few tiny LAPACK calls, so for
+the 1D cell (``m = 3``) their cost is the loop's per-step overhead, not arithmetic (about
+3 ms per Newton step at ``n = 512`` on a 2-core CPU: ``benchmarks/results/couette_1d.md``).
+For small blocks the factorisation keeps :math:`\hat D_i^{-1}` instead of LU factors
+(:class:`BlockTridiagonalInverse`; Gauss-Jordan elimination with partial pivoting, unrolled
+over the ``m`` columns, no custom calls), and both substitutions become *affine recurrences*,
+
+.. math::
+
+    y_i = \hat D_i^{-1} b_i + Q_i\, y_{i-1},\quad Q_i = -\hat D_i^{-1} L_{i-1};\qquad
+    x_i = y_i + Q'_i\, x_{i+1},\quad Q'_i = -G_i,
+
+solved by a parallel prefix scan (``jax.lax.associative_scan``) over the compositions
+:math:`(Q_b, c_b)\circ(Q_a, c_a) = (Q_b Q_a,\; c_b + Q_b c_a)` of the maps
+:math:`y \mapsto c + Q y`: :math:`O(\log n)` dependent steps of batched small matrix
+products (Blelloch 1990, *Prefix sums and their applications*, CMU-CS-90-190, §1.4). The
+transposed solve is the same with :math:`Q_i = -G_{i-1}^T` forwards and
+:math:`x_i = \hat D_i^{-T} w_i - \hat D_i^{-T} L_i^T x_{i+1}` backwards. The prefix scan
+costs :math:`O(n m^3)` per solve instead of :math:`O(n m^2)`, which is why it is used for
+small blocks only; the factorisation itself stays a sequential scan (unrolled by
+:data:`FACTOR_UNROLL`). Same arithmetic as the block Thomas algorithm up to the order of the
+sums; same stability conditions.
+
 Pivoting is within the diagonal blocks only, not across blocks. That is stable for block
 diagonally dominant matrices and, in practice, for the well-conditioned Jacobians of
 discretised elliptic problems; a matrix whose leading block Schur complements are singular
@@ -49,12 +75,18 @@ from .structured_jacobian import BorderedBlockTridiagonal
 
 
 __all__ = [
+    "BlockTridiagonalInverse",
     "BlockTridiagonalLU",
+    "SMALL_BLOCK",
     "BorderedLU",
     "factor_block_tridiagonal",
     "factor_bordered",
     "solve_bordered",
 ]
+
+
+SMALL_BLOCK = 8  # blocks up to this size: explicit inverses and prefix-scan solves
+FACTOR_UNROLL = 4  # unrolling of the small-block factorisation scan
 
 
 def _pad_front(x):
@@ -141,6 +173,91 @@ class BlockTridiagonalLU(eqx.Module):
         return X[..., 0] if squeeze else X
 
 
+def _small_inverse(A: Float[Array, "m m"]) -> Float[Array, "m m"]:
+    """Inverse of a small matrix by Gauss-Jordan elimination with partial pivoting, unrolled
+    over the columns (plain array operations: no LAPACK call per block). A singular matrix
+    gives non-finite entries."""
+    m = A.shape[-1]
+    M = jnp.concatenate([A, jnp.eye(m, dtype=A.dtype)], axis=-1)
+    for j in range(m):
+        p = j + jnp.argmax(jnp.abs(M[j:, j]))
+        row_j, row_p = M[j], M[p]
+        M = M.at[p].set(row_j).at[j].set(row_p)
+        pivot_row = M[j] / M[j, j]
+        M = (M - jnp.outer(M[:, j], pivot_row)).at[j].set(pivot_row)
+    return M[:, m:]
+
+
+def _affine_recurrence(Q: Float[Array, "n m m"], c: Float[Array, "n m r"]) -> Array:
+    """``y_i = c_i + Q_i y_{i-1}`` with ``y_{-1} = 0`` by a parallel prefix scan."""
+
+    def compose(a, b):  # b after a
+        Qa, ca = a
+        Qb, cb = b
+        return Qb @ Qa, cb + Qb @ ca
+
+    return jax.lax.associative_scan(compose, (Q, c))[1]
+
+
+class BlockTridiagonalInverse(eqx.Module):
+    r"""Block LU factors of a block-tridiagonal matrix with small blocks, kept as the explicit
+    inverses :math:`\hat D_i^{-1}` (module docstring); solves are parallel prefix scans.
+
+    Attributes
+    ----------
+    inv : Array, shape (n, m, m)
+        :math:`\hat D_i^{-1}`.
+    G : Array, shape (n, m, m)
+        :math:`G_i = \hat D_i^{-1} U_i`, with :math:`G_{n-1} = 0`.
+    lower : Array, shape (n, m, m)
+        Sub-diagonal blocks :math:`L_i = A_{i+1,i}`, padded with :math:`L_{n-1} = 0`.
+    """
+
+    inv: Float[Array, "n m m"]
+    G: Float[Array, "n m m"]
+    lower: Float[Array, "n m m"]
+
+    @filter_jit
+    def solve(self, b: Float[Array, "n m *r"]) -> Float[Array, "n m *r"]:
+        """Solve ``A x = b`` for ``b`` of shape ``(n, m)`` or ``(n, m, r)``."""
+        n, m, _ = self.inv.shape
+        B, squeeze = _as_matrix_rhs(b, n, m)
+        B = B.astype(jnp.result_type(B.dtype, self.inv.dtype))
+        Q = -self.inv @ _pad_front(self.lower[:-1])  # -D_i^{-1} L_{i-1}
+        y = _affine_recurrence(Q, self.inv @ B)
+        x = _affine_recurrence(-self.G[::-1], y[::-1])[::-1]
+        return x[..., 0] if squeeze else x
+
+    @filter_jit
+    def solve_transpose(self, b: Float[Array, "n m *r"]) -> Float[Array, "n m *r"]:
+        """Solve ``A^T x = b`` with the same factors, ``b`` of shape ``(n, m)`` or ``(n, m, r)``."""
+        n, m, _ = self.inv.shape
+        B, squeeze = _as_matrix_rhs(b, n, m)
+        B = B.astype(jnp.result_type(B.dtype, self.inv.dtype))
+        w = _affine_recurrence(-jnp.swapaxes(_pad_front(self.G[:-1]), 1, 2), B)
+        invT = jnp.swapaxes(self.inv, 1, 2)
+        Q = -invT @ jnp.swapaxes(self.lower, 1, 2)  # -D_i^{-T} L_i^T
+        x = _affine_recurrence(Q[::-1], (invT @ w)[::-1])[::-1]
+        return x[..., 0] if squeeze else x
+
+
+def _factor_small(lower, diag, upper) -> BlockTridiagonalInverse:
+    if diag.shape[0] == 1:
+        zeros = jnp.zeros_like(diag)
+        return BlockTridiagonalInverse(inv=_small_inverse(diag[0])[None], G=zeros, lower=zeros)
+
+    def step(G_prev, inp):
+        D_i, L_prev, U_i = inp
+        inv = _small_inverse(D_i - L_prev @ G_prev)
+        G_i = inv @ U_i
+        return G_i, (inv, G_i)
+
+    _, (inv, G) = jax.lax.scan(
+        step, jnp.zeros_like(diag[0]), (diag, _pad_front(lower), _pad_back(upper)),
+        unroll=min(FACTOR_UNROLL, diag.shape[0]))
+    return BlockTridiagonalInverse(inv=inv, G=G, lower=_pad_back(lower))
+
+
 @filter_jit
 def factor_block_tridiagonal(
     lower: Float[Array, "n-1 m m"],
@@ -157,15 +274,19 @@ def factor_block_tridiagonal(
 
     Returns
     -------
-    BlockTridiagonalLU
-        Factors; a singular :math:`\hat D_i` gives non-finite entries (no error is raised, so
-        that callers under ``jit`` can test ``jnp.isfinite``).
+    BlockTridiagonalLU or BlockTridiagonalInverse
+        Factors (explicit block inverses for blocks of at most :data:`SMALL_BLOCK` rows, LU
+        factors otherwise; both have ``solve`` and ``solve_transpose``); a singular
+        :math:`\hat D_i` gives non-finite entries (no error is raised, so that callers under
+        ``jit`` can test ``jnp.isfinite``).
     """
     diag = jnp.asarray(diag)
     dtype = jnp.result_type(lower, diag, upper)
     diag = diag.astype(dtype)
     lower = jnp.asarray(lower, dtype)
     upper = jnp.asarray(upper, dtype)
+    if diag.shape[-1] <= SMALL_BLOCK:
+        return _factor_small(lower, diag, upper)
     if diag.shape[0] == 1:
         lu, piv = jsl.lu_factor(diag[0])
         zeros = jnp.zeros_like(diag)
@@ -198,7 +319,7 @@ class BorderedLU(eqx.Module):
         :math:`C` (n, m, k) and :math:`R` (k, n, m), kept for the transposed solve.
     """
 
-    tri: BlockTridiagonalLU
+    tri: BlockTridiagonalLU | BlockTridiagonalInverse
     X: Float[Array, "n m k"]
     S_lu: Float[Array, "k k"]
     S_piv: Int[Array, " k"]
@@ -209,8 +330,11 @@ class BorderedLU(eqx.Module):
     def zeros(cls, n: int, m: int, k: int, dtype) -> BorderedLU:
         """Zero factors of these sizes (a placeholder in loop carries; not a factorisation)."""
         z = lambda *s: jnp.zeros(s, dtype)  # noqa: E731
-        tri = BlockTridiagonalLU(lu=z(n, m, m), piv=jnp.zeros((n, m), jnp.int32), G=z(n, m, m),
-                                 lower=z(n, m, m))
+        if m <= SMALL_BLOCK:
+            tri = BlockTridiagonalInverse(inv=z(n, m, m), G=z(n, m, m), lower=z(n, m, m))
+        else:
+            tri = BlockTridiagonalLU(lu=z(n, m, m), piv=jnp.zeros((n, m), jnp.int32),
+                                     G=z(n, m, m), lower=z(n, m, m))
         return cls(tri=tri, X=z(n, m, k), S_lu=z(k, k), S_piv=jnp.zeros((k,), jnp.int32),
                    col=z(n, m, k), row=z(k, n, m))
 
@@ -251,9 +375,10 @@ def factor_bordered(jac: BorderedBlockTridiagonal) -> BorderedLU:
     """
     tri = factor_block_tridiagonal(jac.lower, jac.diag, jac.upper)
     n, m, k = jac.shape_nmk
+    dtype = tri.G.dtype
     if k == 0:
-        X = jnp.zeros((n, m, 0), tri.lu.dtype)
-        return BorderedLU(tri=tri, X=X, S_lu=jnp.zeros((0, 0), tri.lu.dtype),
+        X = jnp.zeros((n, m, 0), dtype)
+        return BorderedLU(tri=tri, X=X, S_lu=jnp.zeros((0, 0), dtype),
                           S_piv=jnp.zeros((0,), jnp.int32), col=jac.col, row=jac.row)
     X = tri.solve(jac.col)
     S = jac.corner - jnp.einsum("kia,ial->kl", jac.row, X)
