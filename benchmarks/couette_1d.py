@@ -61,6 +61,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from gasgrain.scenes import couette  # noqa: E402
+from gasgrain.scenes.couette import solve as couette_solve  # noqa: E402
 from gasgrain.scenes.couette import model_from_scene, params_from_scene  # noqa: E402
 from gasgrain.scenes.couette.residual1d import (  # noqa: E402
     initial_guess, make_residual, residual_parts,
@@ -91,7 +92,7 @@ def build(n, overrides):
 def newton(model, linear_solver="structured", max_steps=None):
     """Jitted ``(params, Y0, z0, dt0) -> NewtonSolution`` with ``solve_couette``'s settings."""
     fn = make_residual(model)
-    kw = dict(couette.solve._solver_kwargs(model))
+    kw = dict(couette_solve._solver_kwargs(model))
     kw.pop("ptc_dt0")
     if max_steps is not None:
         kw["max_steps"] = int(max_steps)
@@ -243,7 +244,7 @@ def grad_case(ctx, row, reps, budget):
     """
     model, params, sol = ctx["model"], ctx["params"], ctx["sol"]
     fn = make_residual(model)
-    kw = dict(couette.solve._solver_kwargs(model))
+    kw = dict(couette_solve._solver_kwargs(model))
     kw.pop("ptc_dt0")
 
     def loss(p, Y, z):
