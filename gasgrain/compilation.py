@@ -52,6 +52,7 @@ __all__ = [
     "describe",
     "enable_cache",
     "jit",
+    "note_compilation",
     "use_fast_xla_flags",
 ]
 
@@ -166,23 +167,31 @@ def describe(what: str) -> None:
     _state["what"] = what
 
 
+def note_compilation() -> None:
+    """Print the compile note now, if :func:`announce_compilation` armed it and it has not
+    been printed (used by :mod:`gasgrain.executables`, whose compilations bypass JAX's cache
+    and so its cache-miss record)."""
+    if _state["handler"] is None or _state["announced"]:
+        return
+    _state["announced"] = True
+    what = _state["what"] or "the JAX programs of this run"
+    where = _state["dir"]
+    tail = (f"a one-time cost: later runs reuse it from the cache in {where}"
+            if where is not None else
+            "the compilation cache is off, so every run compiles again")
+    try:
+        print(f"gasgrain: compiling {what} ({tail})", file=_state["stream"] or sys.stderr,
+              flush=True)
+    except Exception:  # never let a note break a compilation
+        pass
+
+
 class _MissHandler(logging.Handler):
     """Prints the compile note at the first persistent-cache miss of the process."""
 
     def emit(self, record: logging.LogRecord) -> None:
-        if _state["announced"] or not str(record.msg).startswith(_MISS_PREFIX):
-            return
-        _state["announced"] = True
-        what = _state["what"] or "the JAX programs of this run"
-        where = _state["dir"]
-        tail = (f"a one-time cost: later runs reuse it from the cache in {where}"
-                if where is not None else
-                "the compilation cache is off, so every run compiles again")
-        try:
-            print(f"gasgrain: compiling {what} ({tail})", file=_state["stream"] or sys.stderr,
-                  flush=True)
-        except Exception:  # never let a note break a compilation
-            pass
+        if str(record.msg).startswith(_MISS_PREFIX):
+            note_compilation()
 
 
 def announce_compilation(what: str | None = None, stream=None) -> None:

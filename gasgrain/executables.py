@@ -28,12 +28,14 @@ program using them is first lowered (LAPACK's LU factorisation of the block solv
 deserialised executable that calls an unregistered kernel crashes the process. So a program
 is stored only when every custom call it makes is a LAPACK kernel, and loading one first
 registers jaxlib's LAPACK kernels (what ``jax.export`` does when it deserialises); programs
-with any other custom call are kept in memory only.
+with any other custom call are kept in memory only. A program is compiled past JAX's own
+persistent cache: an executable that JAX served from its cache serialises into one whose
+kernels are missing (jax 0.10, XLA:CPU).
 
 Contract: ``fn(*args)`` takes a pytree of arrays (every leaf a JAX or NumPy array) and
 returns a ``dict`` of arrays; the program is called with the flattened leaves. A stored
-program that cannot be read or loaded (truncated, another format) is deleted and compiled
-again; a directory that cannot be written means the program is kept in memory only. Both are
+program that cannot be read, loaded or run (truncated, another format, a kernel missing) is
+deleted and compiled again; a directory that cannot be written means the program is kept in memory only. Both are
 silent: they cost time, never a result.
 """
 
@@ -52,7 +54,7 @@ from typing import Any, Callable
 
 __all__ = ["Program", "program_dir", "stats"]
 
-_FORMAT = 2  # bump when the stored record changes
+_FORMAT = 3  # bump when the stored record changes
 _STATS = dict(compiled=0, loaded=0, stored=0, load_failed=0)
 
 
@@ -141,6 +143,7 @@ class Program:
         self.name, self.fn, self.key = name, fn, key
         self.options = dict(COMPILER_OPTIONS if compiler_options is None else compiler_options)
         self._memory: dict[tuple, tuple] = {}
+        self._loaded: set[tuple] = set()  # signatures served from disk (not yet run)
 
     def __call__(self, *args) -> dict:
         """Run the program (under a JAX trace: ``fn`` itself, traced inline)."""
@@ -150,7 +153,22 @@ class Program:
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
             return self.fn(*args)
         exe, names = self._entry(leaves, treedef)
-        return dict(zip(names, exe(*leaves)))
+        sig = _signature(leaves, treedef) if self._loaded else None
+        try:
+            out = exe(*leaves)
+            if sig in self._loaded:  # first run of a stored program: errors surface here
+                jax.block_until_ready(out)
+                self._loaded.discard(sig)
+        except jax.errors.JaxRuntimeError:
+            if sig not in self._loaded:
+                raise
+            # a stored program that does not run here: drop it, compile, run again
+            self._loaded.discard(sig)
+            _STATS["load_failed"] += 1
+            self._discard(sig)
+            exe, names = self._memory[sig] = self._compile_and_store(sig, treedef, leaves)
+            out = exe(*leaves)
+        return dict(zip(names, out))
 
     def prepare(self, *args) -> None:
         """Compile (or load) the program for arguments like ``args`` without running it."""
@@ -181,22 +199,81 @@ class Program:
             names[:] = sorted(out)
             return tuple(out[k] for k in names)
 
-        exe = jax.jit(flat, compiler_options=self.options or None).lower(*leaves).compile()
+        from .compilation import note_compilation
+
+        lowered = jax.jit(flat, compiler_options=self.options or None).lower(*leaves)
+        note_compilation()
+        with _past_jax_cache() as fresh:
+            exe = lowered.compile()
         _STATS["compiled"] += 1
-        return exe, tuple(names)
+        return exe, tuple(names), fresh
+
+    def _path(self, sig) -> Path | None:
+        folder = program_dir()
+        return None if folder is None else folder / f"{self._digest(sig)}.xla"
+
+    def _discard(self, sig) -> None:
+        path = self._path(sig)
+        if path is not None:
+            try:
+                path.unlink()
+            except OSError:
+                pass
+
+    def _compile_and_store(self, sig, treedef, leaves):
+        exe, names, fresh = self._compile(treedef, leaves)
+        path = self._path(sig)
+        if path is not None and fresh:
+            _store(path, exe, names)
+        return exe, names
 
     def _load_or_compile(self, sig, treedef, leaves):
-        folder = program_dir()
-        if folder is None:
-            return self._compile(treedef, leaves)
-        path = folder / f"{self._digest(sig)}.xla"
-        if path.is_file():
+        path = self._path(sig)
+        if path is not None and path.is_file():
             loaded = _load(path)
             if loaded is not None:
+                self._loaded.add(sig)
                 return loaded
-        exe, names = self._compile(treedef, leaves)
-        _store(path, exe, names)
-        return exe, names
+        return self._compile_and_store(sig, treedef, leaves)
+
+
+class _past_jax_cache:
+    """Context in which ``compile()`` bypasses JAX's persistent cache (``as fresh``: whether
+    that could be arranged). An executable that JAX served from its cache serialises into one
+    whose kernels are missing (jax 0.10, XLA:CPU: "Function ... not found" when the stored
+    copy runs), so only freshly compiled executables are stored. JAX decides whether to use
+    its cache once per process; ``reset_cache`` makes it decide again (as
+    :func:`gasgrain.compilation.enable_cache` does when the folder moves)."""
+
+    def __enter__(self) -> bool:
+        import jax
+
+        self.previous = bool(jax.config.jax_enable_compilation_cache)
+        self.reset = None
+        try:
+            from jax._src.compilation_cache import is_persistent_cache_enabled, reset_cache
+        except ImportError:
+            return not _jax_cache_on()
+        if not is_persistent_cache_enabled():
+            return True
+        jax.config.update("jax_enable_compilation_cache", False)
+        reset_cache()
+        self.reset = reset_cache
+        return True
+
+    def __exit__(self, *exc) -> None:
+        import jax
+
+        if self.reset is not None:
+            jax.config.update("jax_enable_compilation_cache", self.previous)
+            self.reset()
+
+
+def _jax_cache_on() -> bool:
+    import jax
+
+    return bool(jax.config.jax_enable_compilation_cache
+                and jax.config.jax_compilation_cache_dir)
 
 
 def _custom_calls(exe) -> set[str]:

@@ -13,7 +13,10 @@ Besides JAX's cache entries, the scene driver stores its compiled executables
 (:mod:`gasgrain.executables`, ``programs/`` in the cache directory): a warm run loads them and
 neither traces nor compiles (``summary.json``'s ``timing.programs``).
 
-Cost: five subprocess solves, about 40 s on a loaded 2-core machine (two of them warm).
+Then the stored executables are deleted: 6. compiles them again (JAX's cache still holds
+the programs), 7. loads and runs them.
+
+Cost: seven subprocess solves, about 40 s on a loaded 2-core machine (two of them warm).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import shutil
 import subprocess
 import sys
 from contextlib import redirect_stderr
@@ -73,6 +77,12 @@ def chain(tmp_path_factory):
                        ("cells", ("flow.stokes=50", "geometry.cells=12")),
                        ("effect", ("flow.stokes=50", "effects.bump_friction=false"))):
         runs[name] = _solve(cache, tmp / name, *sets)
+    # the stored executables lost while JAX's own cache still holds the programs: they are
+    # compiled again (past JAX's cache, whose executables do not serialise whole), then load
+    # and run in the next process
+    shutil.rmtree(cache / "programs")
+    runs["recompiled"] = _solve(cache, tmp / "recompiled", "flow.stokes=80")
+    runs["reloaded"] = _solve(cache, tmp / "reloaded", "flow.stokes=90")
     return runs
 
 
@@ -97,12 +107,23 @@ def test_new_run_time_value_is_a_cache_hit(chain, run):
     assert NOTE not in err, err
 
 
+def test_lost_programs_are_rebuilt_and_then_load_and_run(chain):
+    _, _, programs, timing = chain["recompiled"]
+    assert timing["compiled"] == timing["stored"] > 0 and timing["loaded"] == 0
+    _, _, programs2, timing2 = chain["reloaded"]
+    assert programs2 == programs
+    assert timing2["loaded"] == len(programs) and timing2["compiled"] == 0
+    assert timing2["load_failed"] == 0
+
+
 @pytest.mark.parametrize("run", ["cells", "effect"])
 def test_new_model_structure_compiles_again(chain, run):
     err, entries, programs, timing = chain[run]
     before = chain["tol" if run == "cells" else "cells"]
-    assert entries > before[1]  # strictly more entries: new programs were compiled and kept
-    assert programs > before[2] and timing["compiled"] > 0
+    # the driver's programs are compiled past JAX's cache and kept under programs/: strictly
+    # more of them (JAX's own entries, of the eager operations around them, need not grow)
+    assert entries >= before[1]
+    assert programs > before[2] and timing["compiled"] == timing["stored"] > 0
     assert err.count(NOTE) == 1, err
 
 
