@@ -38,6 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gasgrain.csvio import header_index
+
 from . import forward
 
 
@@ -96,18 +98,11 @@ def _read_table(path: Path):
 
 
 def _column_index(path: Path, header: list[str], required, optional) -> dict[str, int]:
-    """Column name -> field index; a duplicated or missing column is a ``ValueError``."""
-    seen: dict[str, int] = {}
-    for j, name in enumerate(header):
-        if name in seen:
-            raise ValueError(f"{path}: column {name} appears twice in the header (fields "
-                             f"{seen[name] + 1} and {j + 1}); keep one")
-        seen[name] = j
-    missing = [c for c in required if c not in seen]
-    if missing:
-        raise ValueError(f"{path}: header lacks the column(s) {', '.join(missing)} "
-                         f"(needs {', '.join(required)})")
-    return {c: seen[c] for c in (*required, *optional) if c in seen}
+    """Column name -> field index (:func:`gasgrain.csvio.header_index`: a duplicated or
+    missing column is a ``ValueError`` naming the file)."""
+    names, _ = header_index(path, header, tuple(required))
+    pos = {name: j for j, name in enumerate(names)}
+    return {c: pos[c] for c in (*required, *optional) if c in pos}
 
 
 def _parse_rows(path: Path, header, rows, index: dict[str, int]) -> dict[str, np.ndarray]:

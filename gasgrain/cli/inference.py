@@ -236,7 +236,8 @@ def run_sensitivity(args) -> int:
     print(msg + f"; wrote {', '.join(st.names)} to {out}")
     if not sm.ok.all():
         print(f"gasgrain: warning: {int((~sm.ok).sum())} sweep point(s) did not converge "
-              "(their rows are NaN; see summary.json converged)", file=sys.stderr)
+              "(their rows in sensitivity.csv have empty fields; see summary.json converged)",
+              file=sys.stderr)
     return 0
 
 
