@@ -13,7 +13,8 @@ with ``geometry.dimensions=2`` and ``effects.gas_momentum=true`` unless ``--set`
 ``stokes, r_over_d, sqrtT_over_dU, nu, us_over_dU, ug_over_dU, ug_minus_us_max_over_dU``; the
 gas columns are ``nan`` for the dry cell), ``fig2.png`` (r/d axis inverted as in P1: outer bumps
 at 114d left, inner at 105d right) and ``summary.json`` (per St: converged, Newton iterations,
-largest |u_g - u_s|/dU and where, slip-layer width in d), and prints a table. A Stokes number
+largest |u_g - u_s|/dU and where, slip-layer width in d, the validity block and its warnings,
+also on stderr), and prints a table. A Stokes number
 that does not converge is reported, not fatal; if none converges only ``summary.json`` is
 written (exit 3).
 
@@ -161,6 +162,8 @@ def run_fig2(args) -> int:
         if not c.converged:
             print(f"gasgrain: warning: fig2: {c.label} did not converge (left out of fig2.csv "
                   "and fig2.png)", file=sys.stderr)
+        for w in c.warnings:  # the validity block of each St (summary.json: cases[].validity)
+            print(f"gasgrain: warning: fig2: {c.label}: {w}", file=sys.stderr)
     width = summary["slip_layer_width_max_over_d"]
     if width is not None:
         print(f"|u_g - u_s| >= {result.slip_threshold:g} dU only within {width:.3g} d of a "

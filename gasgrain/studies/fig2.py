@@ -174,6 +174,8 @@ class Fig2Case:
     profile: dict
     slip: SlipAnalysis | None = None
     note: str = ""
+    validity: dict | None = None  # the validity block of the solution (None unless converged)
+    warnings: list = dataclasses.field(default_factory=list)
 
     @property
     def dry(self) -> bool:
@@ -191,6 +193,8 @@ class Fig2Case:
             out.update(sqrtT_over_dU_inner=float(y[0]), sqrtT_over_dU_outer=float(y[-1]),
                        sqrtT_over_dU_min=float(y.min()), nu_max=float(np.max(self.profile["nu"])))
         out["slip"] = None if self.slip is None else self.slip.summary()
+        out["validity"] = self.validity
+        out["warnings"] = list(self.warnings)
         if self.note:
             out["note"] = self.note
         return out
@@ -298,8 +302,11 @@ def fig2_study(scene, stokes_values=DEFAULT_STOKES, progress: bool = True, *,
         slip = slip_analysis(res.fields, planes, depth, slip_threshold) if ok else None
         if ok and not first:
             first = _first_cells(res.fields, planes)
+        validity = res.validity if ok else None
         cases.append(Fig2Case(stokes=St, converged=ok, profile=prof, slip=slip, note=note,
-                              newton_iterations=int(res.summary.get("newton_iterations", -1))))
+                              newton_iterations=int(res.summary.get("newton_iterations", -1)),
+                              validity=None if validity is None else validity.block,
+                              warnings=[] if validity is None else list(validity.warnings)))
     return Fig2Result(scene=scene, cases=cases, slip_threshold=float(slip_threshold),
                       first_cell_over_d=first)
 

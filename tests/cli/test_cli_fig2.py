@@ -63,6 +63,11 @@ def test_fig2_writes_csv_png_summary(sweep):
     assert [c["label"] for c in s["cases"]] == ["dry", "St = 100"]  # dry first, then down
     for c in s["cases"]:
         assert c["converged"] is True and c["newton_iterations"] > 0
+        # the validity block of each St, its warnings also on stderr
+        assert set(c["validity"]["criteria"]) >= {"packing", "dense_flow", "gap_over_radius"}
+        assert c["validity"]["criteria"]["gap_over_radius"]["violated"]  # 9/109.5 > 1/15
+        assert c["warnings"] and all(f"fig2: {c['label']}: {w}" in sweep.stderr
+                                     for w in c["warnings"])
     slip = s["cases"][1]["slip"]
     for key in ("max_over_dU", "at_r_over_d", "at_z_over_d", "at_distance_from_boundary_over_d",
                 "at_nearest_boundary", "layer_width_over_d", "threshold_over_dU"):
