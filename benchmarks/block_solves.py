@@ -8,9 +8,10 @@ Measured in ONE run, interleaved (``a, b, a, b, ...``), for the 1D cell at n cel
 - the pieces of one step, each compiled alone: residual evaluation, coloured Jacobian
   assembly (``value_and_structured_jacobian``), bordered factorisation and one solve;
 - the full structured Newton solve (same guess, same steps) with the block solves of
-  :mod:`gasgrain.solver.block_tridiagonal` as they are (small blocks: explicit inverses and
-  parallel prefix-scan substitutions) and as they were (sequential LU sweeps; obtained by
-  setting ``SMALL_BLOCK = 0`` while tracing the baseline), in microseconds per step and cell;
+  :mod:`gasgrain.solver.block_tridiagonal` as sequential LU sweeps (the default,
+  ``SMALL_BLOCK = 0``) and with the opt-in small-block path (explicit inverses and parallel
+  prefix-scan substitutions, ``SMALL_BLOCK = 8``), in microseconds per step and cell, and
+  the compile time of each;
 - the dense-Newton baseline (``linear_solver="dense"``) at n = 512.
 
     .venv/bin/python benchmarks/block_solves.py [--cells 64 256 512 2048] [--no-write]
@@ -54,9 +55,9 @@ def build(n):
 
 
 class _path:
-    """Trace with the sequential LU sweeps (``SMALL_BLOCK = 0``) or the prefix scans; JAX's
-    trace caches are cleared on entry and exit, since the nested jits of the solver would
-    otherwise reuse a trace of the other path."""
+    """Trace with the sequential LU sweeps (``SMALL_BLOCK = 0``, the default) or the prefix
+    scans (``SMALL_BLOCK = 8``); JAX's trace caches are cleared on entry and exit, since the
+    nested jits of the solver would otherwise reuse a trace of the other path."""
 
     def __init__(self, sequential):
         self.sequential = sequential
@@ -64,8 +65,7 @@ class _path:
     def __enter__(self):
         self.saved = bt.SMALL_BLOCK
         jax.clear_caches()
-        if self.sequential:
-            bt.SMALL_BLOCK = 0
+        bt.SMALL_BLOCK = 0 if self.sequential else 8
 
     def __exit__(self, *exc):
         bt.SMALL_BLOCK = self.saved

@@ -21,13 +21,12 @@ per solve with ``r`` right-hand sides; the sweeps are ``jax.lax.scan`` loops (Go
 :math:`A^T x = b` reuses the factors: :math:`\mathcal{U}^T w = b`, then
 :math:`\mathcal{L}^T x = w` (``lu_solve(..., trans=1)`` on each :math:`\hat D_i`).
 
-Small blocks (``m <= SMALL_BLOCK``, the 1D cells: m = 3 or 4): explicit block inverses and
-log-depth solves
----------------------------------------------------------------------------------------------
+Small blocks: explicit inverses and log-depth solves (opt-in, ``m <= SMALL_BLOCK``)
+------------------------------------------------------------------------------------
 The sweeps above are sequential: ``n`` dependent steps, each a few tiny LAPACK calls, so for
-the 1D cell (``m = 3``) their cost is the loop's per-step overhead, not arithmetic (about
-3 ms per Newton step at ``n = 512`` on a 2-core CPU: ``benchmarks/results/couette_1d.md``).
-For small blocks the factorisation keeps :math:`\hat D_i^{-1}` instead of LU factors
+the 1D cell's blocks (``m = 3`` or 4) their cost is the loop's per-step overhead, not
+arithmetic (alone, at n = 512: factorisation ~1.9 ms, one solve ~2.5 ms on a loaded 2-core
+CPU). For small blocks the factorisation keeps :math:`\hat D_i^{-1}` instead of LU factors
 (:class:`BlockTridiagonalInverse`; Gauss-Jordan elimination with partial pivoting, unrolled
 over the ``m`` columns, no custom calls), and both substitutions become *affine recurrences*,
 
@@ -85,7 +84,13 @@ __all__ = [
 ]
 
 
-SMALL_BLOCK = 8  # blocks up to this size: explicit inverses and prefix-scan solves
+#: Blocks of at most this many rows use explicit inverses and prefix-scan solves
+#: (:class:`BlockTridiagonalInverse`); 0 (the default) keeps the sequential LU sweeps for
+#: every size. Read when a program is traced. Measured (``benchmarks/results/
+#: block_solves.md``): a 1D Newton solve is 1.9x faster at n = 2048 and no faster at
+#: n <= 512 with 8, while its program grows by 21-35 % and compiles about 1.7x slower -- at
+#: the grid sizes the scenes use, compilation is the larger cost, so it is opt-in.
+SMALL_BLOCK = 0
 FACTOR_UNROLL = 4  # unrolling of the small-block factorisation scan
 
 

@@ -124,3 +124,54 @@ def test_jit_vmap_equivalence():
         np.testing.assert_allclose(zv[i], z, atol=1e-14)
         np.testing.assert_allclose(xj[i], xT, atol=1e-14)
         np.testing.assert_allclose(zj[i], zT, atol=1e-14)
+
+
+@pytest.fixture
+def small_block_path():
+    """The opt-in small-block path (explicit inverses, prefix-scan solves)."""
+    from gasgrain.solver import block_tridiagonal as bt
+
+    saved = bt.SMALL_BLOCK
+    jax.clear_caches()
+    bt.SMALL_BLOCK = 8
+    yield
+    bt.SMALL_BLOCK = saved
+    jax.clear_caches()
+
+
+@pytest.mark.parametrize("n,m,k,dominant", CASES)
+def test_small_block_path_matches_dense(small_block_path, n, m, k, dominant):
+    from gasgrain.solver import BlockTridiagonalInverse
+
+    rng = np.random.default_rng(7 * n + m + k)
+    J = _matrix(rng, n, m, k, dominant)
+    assert isinstance(factor_bordered(J).tri, BlockTridiagonalInverse)
+    b, g = rng.normal(size=(n, m)), rng.normal(size=(k,))
+    (x, z), (xT, zT), D = jax.jit(lambda J, b, g: (solve_bordered(J, b, g),
+                                                   factor_bordered(J).solve_transpose(b, g),
+                                                   J.to_dense()))(J, jnp.asarray(b),
+                                                                  jnp.asarray(g))
+    D = np.asarray(D)
+    cond = np.linalg.cond(D)
+    rhs = np.concatenate([b.ravel(), g])
+    ref, refT = np.linalg.solve(D, rhs), np.linalg.solve(D.T, rhs)
+    tol = 1e-13 * cond * np.abs(ref).max()
+    np.testing.assert_allclose(np.concatenate([np.ravel(x), z]), ref, rtol=0, atol=tol)
+    np.testing.assert_allclose(np.concatenate([np.ravel(xT), zT]), refT, rtol=0,
+                               atol=1e-13 * cond * np.abs(refT).max())
+
+
+def test_small_block_path_pivots_and_flags_singular(small_block_path):
+    n = 17
+    J = _pivoting_matrix(n)  # zero (1,1) entry in every diagonal block: needs the pivoting
+    rng = np.random.default_rng(n)
+    b, g = rng.normal(size=(n, 2)), rng.normal(size=(1,))
+    x, z = solve_bordered(J, jnp.asarray(b), jnp.asarray(g))
+    D = np.asarray(J.to_dense())
+    np.testing.assert_allclose(np.concatenate([np.ravel(x), z]),
+                               np.linalg.solve(D, np.concatenate([b.ravel(), g])), atol=1e-12)
+    S = _matrix(np.random.default_rng(0), n, 2, 1, True)
+    S = BorderedBlockTridiagonal(lower=0 * S.lower, diag=S.diag.at[2].set(0.0),
+                                 upper=0 * S.upper, col=S.col, row=S.row, corner=S.corner)
+    x, _ = solve_bordered(S, jnp.ones((n, 2)), jnp.ones(1))
+    assert not bool(jnp.all(jnp.isfinite(x)))
