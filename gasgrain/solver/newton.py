@@ -18,6 +18,10 @@ pseudo-time phase. The forcing term is :math:`\|J\delta + F\|_2 \le \eta\|F\|_2`
 Unpreconditioned GMRES stalls on these Jacobians already at ``n = 32`` cells; with the lagged
 factorisation it needs a few products per step, independently of the grid (Knoll & Keyes 2004,
 J. Comput. Phys. 193, 357, §3.1: "lagged" or "frozen" Jacobian preconditioning).
+A factorisation known before the solve (``preconditioner``, e.g. the exact one at a
+converged neighbour in a parameter sweep) replaces the first assembly: with ``refresh_first``
+False the first GMRES runs on it, and it is refreshed by the rules above only once it stops
+paying.
 
 ``"dense"``: ``jax.jacfwd`` + ``jnp.linalg.solve`` (a baseline for benchmarks).
 
@@ -195,7 +199,7 @@ def _krylov_direction(fn, Y, z, args, shift, F_loc, F_glob, lu, refresh, pattern
 
 
 @filter_jit
-def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts):
+def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts, lu_init):
     # Every option in `opts` is a traced array: one compilation serves all option values.
     #
     # Program size (compile time) is dominated by the copies of the residual it contains. The
@@ -225,8 +229,12 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts):
     k = z0.shape[0]
     F0_loc, F0_glob = jnp.zeros_like(Y0), jnp.zeros_like(z0)
     jac0 = BorderedBlockTridiagonal.zeros(n, m, k, dtype) if structured else None
-    lu0 = BorderedLU.zeros(n, m, k, dtype) if krylov else None
-    lin0 = dict(lu=lu0, refresh=jnp.asarray(krylov), iters=jnp.array(0), refreshes=jnp.array(0))
+    lu0 = None
+    if krylov:
+        lu0 = BorderedLU.zeros(n, m, k, dtype) if lu_init is None else lu_init
+    # refresh_first: assemble and factorise at the initial point (always without a given LU)
+    refresh_first = jnp.asarray(krylov) & opts["refresh_first"]
+    lin0 = dict(lu=lu0, refresh=refresh_first, iters=jnp.array(0), refreshes=jnp.array(0))
     history = jnp.full((max_steps + 1,), jnp.nan, dtype)
     nan = jnp.asarray(jnp.nan, dtype)
     # (Y, z, F_loc, F_glob, jac, fnorm, ftol, step, first, result, done, history, dt, lin)
@@ -321,7 +329,7 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts):
             newton_phase = (~use_ptc) | (dt >= ptc_dt_max)
             stalled = accept & newton_phase & (fnew > kopts["stall_ratio"] * fnorm) & ~first
             refresh = ((last_its > kopts["refresh_iterations"]) | (~lin_ok) | stalled
-                       | (~accept) | first)
+                       | (~accept) | (first & refresh_first))
             lin = dict(lu=lu, refresh=refresh, iters=lin["iters"] + its,
                        refreshes=lin["refreshes"] + nref)
         else:
@@ -363,6 +371,8 @@ def solve_structured(
     krylov_max_restarts: int = 2,
     refresh_iterations: int = 8,
     stall_ratio: float = 0.5,
+    preconditioner: BorderedLU | None = None,
+    refresh_first: bool | Array | None = None,
 ) -> NewtonSolution:
     r"""Solve ``fn(Y, z, args) = (0, 0)`` by damped Newton with structured direct linear algebra.
 
@@ -403,6 +413,14 @@ def solve_structured(
     refresh_iterations, stall_ratio : optional
         Refactorise the preconditioner after a step that needed more GMRES iterations than
         this, or (after the pseudo-time phase) whose residual fell by less than this factor.
+    preconditioner : BorderedLU, optional
+        ``"krylov"`` only: a factorisation of (an approximation of) the Jacobian to start
+        with, e.g. :func:`~gasgrain.solver.block_tridiagonal.factor_bordered` of the exact
+        Jacobian at a converged neighbour; its shapes must be those of ``Y0, z0``.
+    refresh_first : bool or bool Array, optional
+        Assemble and factorise at ``Y0`` before the first GMRES (may be traced, so one
+        compiled program serves both). Default: True without ``preconditioner`` (then it
+        must be True), False with one.
 
     Returns
     -------
@@ -424,6 +442,12 @@ def solve_structured(
         raise ValueError(
             f"Y0 must have shape (n, m) and z0 shape (k,), got {jnp.shape(Y0)}, {jnp.shape(z0)}"
         )
+    if preconditioner is not None and linear_solver != "krylov":
+        raise ValueError("a preconditioner is used only by linear_solver='krylov'")
+    if refresh_first is None:
+        refresh_first = preconditioner is None
+    elif preconditioner is None and not (isinstance(refresh_first, bool) and refresh_first):
+        raise ValueError("refresh_first must be True when no preconditioner is given")
     dtype = jnp.result_type(Y0, z0, float)
     Y0 = jnp.asarray(Y0, dtype)
     z0 = jnp.asarray(z0, dtype)
@@ -439,13 +463,22 @@ def solve_structured(
         use_ptc=jnp.asarray(ptc_dt0 is not None),
         ptc_dt0=jnp.asarray(jnp.inf if ptc_dt0 is None else ptc_dt0, dtype),
         ptc_dt_max=jnp.asarray(ptc_dt_max, dtype), ptc_mask=arr(ptc_mask, 1.0),
+        refresh_first=jnp.asarray(refresh_first, bool),
     )
     kopts = dict(
         rtol=jnp.asarray(krylov_rtol, dtype), restart=int(krylov_restart),
         max_restarts=int(krylov_max_restarts), refresh_iterations=jnp.asarray(refresh_iterations),
         stall_ratio=jnp.asarray(stall_ratio, dtype),
     )
-    sol = _solve(fn, Y0, z0, args, opts, int(max_steps), linear_solver, pattern, kopts)
+    lu_init = None
+    if preconditioner is not None:
+        n, m = shape
+        want = BorderedLU.zeros(n, m, z0.shape[0], dtype)
+        if jax.tree.map(jnp.shape, preconditioner) != jax.tree.map(jnp.shape, want):
+            raise ValueError("preconditioner shapes do not match Y0, z0")
+        lu_init = jax.tree.map(lambda a, w: jnp.asarray(a, w.dtype), preconditioner, want)
+    sol = _solve(fn, Y0, z0, args, opts, int(max_steps), linear_solver, pattern, kopts,
+                 lu_init)
     if throw:
         Y = sol.result.error_if(sol.Y, sol.result != RESULTS.successful)
         sol = eqx.tree_at(lambda s: s.Y, sol, Y)

@@ -190,3 +190,34 @@ def test_the_program_traces_the_residual_once(linear_solver):
                                    atol=1e-12)
     else:
         assert sol.jacobian is None
+
+
+def test_newton_krylov_starts_from_a_given_preconditioner():
+    """A sweep's corrector: the exact factorisation at a neighbouring root as the first
+    preconditioner replaces the first assembly (no refresh while GMRES converges quickly),
+    reaches the root of the default start, and ``refresh_first`` (traced) restores the
+    default behaviour in the same program."""
+    from gasgrain.solver import factor_bordered, structured_jacobian
+
+    Y0, z0 = bvp_guess(N)
+    a0, a1 = bvp_args(alpha=1.5), bvp_args(alpha=1.5, target=0.42)
+    root0 = solve_structured(bvp, Y0, z0, a0)
+    lu = factor_bordered(structured_jacobian(bvp, root0.Y, root0.z, a0))
+    ref = solve_structured(bvp, root0.Y, root0.z, a1, linear_solver="krylov", krylov_rtol=1e-8)
+    run = jax.jit(lambda Y, z, a, lu, r: solve_structured(
+        bvp, Y, z, a, linear_solver="krylov", krylov_rtol=1e-8, preconditioner=lu,
+        refresh_first=r))
+    given = run(root0.Y, root0.z, a1, lu, jnp.asarray(False))
+    again = run(root0.Y, root0.z, a1, lu, jnp.asarray(True))
+    for sol in (ref, given, again):
+        assert sol.result == OK
+        np.testing.assert_allclose(sol.Y, ref.Y, atol=1e-10)
+    assert int(given.jacobian_refreshes) == 0 < int(ref.jacobian_refreshes)
+    assert int(again.jacobian_refreshes) == int(ref.jacobian_refreshes)
+    assert int(given.linear_iterations) >= int(given.steps) >= 1
+    with pytest.raises(ValueError, match="shapes"):
+        solve_structured(bvp, Y0[:-1], z0, a1, linear_solver="krylov", preconditioner=lu)
+    with pytest.raises(ValueError, match="krylov"):
+        solve_structured(bvp, Y0, z0, a1, preconditioner=lu)
+    with pytest.raises(ValueError, match="refresh_first"):
+        solve_structured(bvp, Y0, z0, a1, linear_solver="krylov", refresh_first=False)
