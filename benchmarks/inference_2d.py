@@ -10,9 +10,16 @@ Measured in ONE run on one machine, after compilation (compile times reported ap
 2. **2D fit** -- Levenberg-Marquardt of ``rdiss_scale`` to a synthetic depth-averaged profile
    (2 % noise, truth 1.0) from a start 30 % off (1.3), each step warm-started from the
    previous root. Target: <= 8 iterations.
-3. **warm sweep** -- profile and Jacobian at 16 Stokes numbers (20 ... 2000, log), warm-started
-   along the sweep (``forward.evaluate_batch`` of a 2D cell), against 16 independent cold
-   evaluations. Target: >= 3x faster.
+3. **warm sweep** -- profile and Jacobian (all parameters) at 16 Stokes numbers (2000 ... 30,
+   log), each member a predictor-corrector continuation step from the previous ones
+   (``forward.evaluate_batch`` of a 2D cell: tangent/Hermite predictor, Newton-Krylov
+   preconditioned by the factorisation at the previous root), against 16 independent cold
+   evaluations (``forward.evaluate`` without a start: 1D guess, 2D Newton-Krylov, Jacobian).
+   Target: >= 3x faster. The range stops at St = 30 because at St = 20 the cold solve of this
+   cell fails (its 1D guess does not converge and the Stokes continuation takes minutes), so
+   both sides compare the same 16 converged members. The sweep's time is the best of
+   ``--repeats`` whole sweeps; the cold time is the sum over members of each member's best
+   of ``--repeats`` (so load spikes inflate neither side).
 
 Default grid 64 x 16 (``--cells``, ``--cells-z``), scene ``microgravity-cell`` (P1 Fig. 2
 cell, St = 50) with the Torquato g0 at nu_mean = 0.3 (converges from cold at every St of the
@@ -41,6 +48,7 @@ gasgrain.enable_float64()
 import jax  # noqa: E402
 
 from gasgrain.scenes import couette  # noqa: E402
+from gasgrain.solver import RESULTS  # noqa: E402
 from gasgrain.scenes.couette import model_from_scene, params_from_scene  # noqa: E402
 from gasgrain.scenes.spec import load_scene  # noqa: E402
 from inference import fit, forward, measured  # noqa: E402
@@ -81,7 +89,7 @@ def main(argv=None) -> int:
     jax.block_until_ready(sol.Y)
     compile_solve = time.perf_counter() - t0
     t_solve, sol = timed(lambda: couette.solve_couette(model, params), args.repeats)
-    assert couette.solve._ok(sol), "cold 2D solve failed"
+    assert bool(sol.result == RESULTS.successful), "cold 2D solve failed"
     t0 = time.perf_counter()
     ev = forward.evaluate(model, params, sol.Y, sol.z)
     compile_jac = time.perf_counter() - t0
@@ -97,18 +105,38 @@ def main(argv=None) -> int:
     res = fit.fit_profile(model, params, data, ["rdiss_scale"], init={"rdiss_scale": 1.3})
     t_fit = time.perf_counter() - t0
 
-    # 3. warm sweep vs cold evaluations over St
-    St = np.geomspace(2000.0, 20.0, n_sweep)
+    # 3. warm sweep vs cold evaluations over St (compiled by 1. and 2.; one untimed sweep)
+    St = np.geomspace(2000.0, 30.0, n_sweep)
     members = [set_values(params, ("stokes",), np.array([s])) for s in St]
     batch = stack_params(members)
-    t0 = time.perf_counter()
     sw = forward.evaluate_batch(model, batch, progress=False)
-    t_sweep = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    cold = [forward.evaluate(model, p) for p in members]
-    t_cold = time.perf_counter() - t0
+    t_sweep = np.inf
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        sw = forward.evaluate_batch(model, batch, progress=False)
+        t_sweep = min(t_sweep, time.perf_counter() - t0)
+    stats = list(forward.LAST_SWEEP)
+    t_members = np.full(n_sweep, np.inf)
+    cold = [None] * n_sweep
+    for _ in range(args.repeats):
+        for k, p in enumerate(members):
+            t0 = time.perf_counter()
+            cold[k] = forward.evaluate(model, p)
+            t_members[k] = min(t_members[k], time.perf_counter() - t0)
+    t_cold = float(t_members.sum())
     ok_cold = all(bool(c.ok) for c in cold)
     dy = max(float(np.max(np.abs(c.y - sw.y[k]))) for k, c in enumerate(cold))
+    djac = max(float(np.max(np.abs(a - b[k]))) for k, c in enumerate(cold)
+               for a, b in zip(jax.tree.leaves(c.jac), jax.tree.leaves(sw.jac)))
+    root = forward._root_fn(model, "sqrtT_over_dU", forward.COUETTE)
+    t_root, _ = timed(lambda: root(members[-1], cold[-1].Y, cold[-1].z), args.repeats)
+    t_cold_solve, _ = timed(lambda: couette.solve_couette(model, members[-1]), args.repeats)
+    warm_steps = [s_["steps"] for s_ in stats]
+    warm_gmres = [s_["gmres"] for s_ in stats]
+    warm_refresh = sum(s_["refreshes"] for s_ in stats)
+    n_pred = sum(s_["predictor"] for s_ in stats)
+    newton_med = float(np.median([s_["newton_s"] for s_ in stats]))
+    root_med = float(np.median([s_["root_s"] for s_ in stats]))
 
     info = machine_info()
     rows = [
@@ -121,8 +149,8 @@ def main(argv=None) -> int:
          f"{res.iterations} ({res.n_forward_solves} solves, {t_fit:.1f} s)",
          f"{res.values[0]:.4f} +- {res.stderr[0]:.4f}", "<= 8",
          "yes" if res.iterations <= 8 and res.converged else "no"),
-        (f"{n_sweep} St warm-started sweep vs {n_sweep} cold evaluations",
-         f"{t_sweep:.1f} s vs {t_cold:.1f} s", f"{t_cold / t_sweep:.2f}x", ">= 3x",
+        (f"{n_sweep} St (2000 ... 30) predictor-corrector sweep vs {n_sweep} cold evaluations",
+         f"{t_sweep:.2f} s vs {t_cold:.2f} s", f"{t_cold / t_sweep:.2f}x", ">= 3x",
          "yes" if t_cold >= 3 * t_sweep else "no"),
     ]
     import subprocess
@@ -138,8 +166,15 @@ def main(argv=None) -> int:
         f"whole run {time.perf_counter() - t_all:.0f} s.", "",
         "| measurement | time | ratio / result | target | met |", "|---|---|---|---|---|",
         *[f"| {a} | {b} | {c} | {d} | {e} |" for a, b, c, d, e in rows], "",
-        f"Sweep: all warm members converged: {bool(sw.ok.all())}; cold: {ok_cold}; max "
-        f"|y_warm - y_cold| = {dy:.1e}. Fit converged: {res.converged} ({res.message}).", "",
+        f"Sweep: all members converged: {bool(sw.ok.all())}; cold: {ok_cold}; max "
+        f"|y_sweep - y_cold| = {dy:.1e}, max |jac_sweep - jac_cold| = {djac:.1e}. "
+        f"Fit converged: {res.converged} ({res.message}).", "",
+        f"Sweep members after the first (a cold evaluation): Newton steps "
+        f"{warm_steps} (cold solves take about 6 plus the 1D guess's), GMRES iterations "
+        f"{warm_gmres}, preconditioner refreshes {warm_refresh} in all, predictor chosen as "
+        f"the start {n_pred} of {len(stats)} times. Median per member: corrector "
+        f"{newton_med:.3f} s, Jacobian at the root {root_med:.3f} s (the Jacobian program alone, "
+        f"best of {args.repeats}: {t_root:.3f} s; one cold solve {t_cold_solve:.3f} s).", "",
     ])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if not args.quick:

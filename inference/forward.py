@@ -19,6 +19,20 @@ Two compiled programs per model (cached on ``CouetteModel.key``):
 - a *warm* one for a single parameter set started from a converged neighbour ``(Y0, z0)``:
   the fits' iterations and the continuation that repairs batch members whose cold solve failed.
 
+A 2D cell compiles instead one Newton-Krylov program (warm starts, :func:`_newton_fn`) and one
+program at the root (:func:`_root_fn`: the Jacobian assembly, its factorisation, the tangent
+solves of all parameters as one multi-column solve, and the observed column's Jacobian); a
+cold 2D solve is :func:`gasgrain.scenes.couette.solve_robust`. A 2D *sweep*
+(:func:`evaluate_batch`) runs each member as a predictor-corrector continuation step
+(Allgower & Georg 2003, *Introduction to Numerical Continuation Methods*, SIAM, §2.2-2.3):
+the predictor is the tangent at the previous root, :math:`Y_k \approx Y_{k-1} +
+(\partial Y/\partial\vartheta)\,\Delta\vartheta` in the fits' unconstrained coordinates
+:math:`\vartheta` (``ln St``, ``logit e``, ...; the tangents are the implicit derivatives the
+Jacobian of the previous member already computed), made quadratic (Hermite) when the last
+three members lie on one straight line in :math:`\vartheta`; the corrector is Newton-Krylov
+preconditioned by the factorisation at the previous root (no assembly until it goes stale),
+started from whichever of predictor and previous root has the smaller residual.
+
 The physics backend (steady solve with info, observed profile) is a :class:`Backend`; the
 default one serves both dimensions (:func:`gasgrain.scenes.couette.profile` gives the
 depth-averaged columns of a 2D cell under the 1D names).
@@ -28,20 +42,24 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import time
 from typing import Any, NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg as jsl
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from gasgrain import solver as _solver
 from gasgrain.progress import progress_bar
 from gasgrain.scenes import couette
+from gasgrain.scenes.couette import solve as couette_solve
 from gasgrain.scenes.couette.parameters import active_names
 
 from . import sharding
-from .parameters import stack_params
+from .parameters import TRANSFORMS, stack_params
 
 
 __all__ = ["Backend", "COUETTE", "COUETTE_1D", "COUETTE_FIELDS", "Evaluation", "evaluate",
@@ -57,6 +75,17 @@ def _robust(model, params):
     return sol.Y, sol.z, bool(_successful(sol))
 
 
+def _couette_newton(model):
+    """``(fn, options)``: the 2D cell's scaled residual and the options of its warm-started
+    Newton-Krylov solve -- those of :func:`gasgrain.scenes.couette.solve_couette` (tolerance
+    floor, pseudo-time mask, Krylov with the block pattern) with the warm pseudo time step."""
+    kw = couette_solve.solver_settings(model.tol, model.max_steps, max(model.grid.n, model.nz),
+                                       couette_solve.residual_module(model).ptc_mask(model))
+    kw.update(linear_solver="krylov", pattern=model.jacobian_pattern(),
+              ptc_dt0=couette.PTC_DT0_WARM)
+    return couette.make_residual(model), kw
+
+
 @dataclasses.dataclass(frozen=True)
 class Backend:
     """The physics the inverse problems call (hashable; the Couette cell, 1D or 2D).
@@ -65,17 +94,16 @@ class Backend:
     ``observables(model, params, Y, z) -> dict`` of profile columns (``r_over_d`` and the
     observed column); ``successful(info) -> bool array``; ``robust(model, params) ->
     (Y, z, ok)``, a slow but robust cold solve (e.g. Stokes continuation). The 2D cell uses
-    ``solve(model, params, Y0, z0) -> solver record`` (the compiled solver of ``gasgrain
-    solve``) and ``root_state(model, params, Y, z) -> (Y, z)`` (implicit derivatives at a
-    converged root) instead of ``steady_with_info``.
+    ``newton(model) -> (fn, options)`` (its residual ``fn(Y, z, params)`` and the
+    :func:`gasgrain.solver.solve_structured` options of a warm start, Krylov) instead of
+    ``steady_with_info``: warm solves and the implicit derivatives at the root are built on it.
     """
 
     steady_with_info: Any = couette.steady_state_with_info
     observables: Any = couette.profile
     successful: Any = _successful
     robust: Any = _robust
-    solve: Any = couette.solve_couette
-    root_state: Any = couette.root_state
+    newton: Any = _couette_newton
 
 
 def field_columns(model, params, Y, z) -> dict:
@@ -139,37 +167,208 @@ def _warm_fn(model, column, backend):
     return jax.jit(_make_core(model, column, backend, warm=True))
 
 
+def _solve_columns(lu, b_loc, b_glob):
+    """``J^{-1} b`` for ``P`` right-hand sides at once (``b_loc (P, n, m)``, ``b_glob (P, k)``)
+    with the bordered factors ``lu`` (Schur complement on the border, as
+    :meth:`gasgrain.solver.BorderedLU.solve`): one block sweep with ``P`` columns instead of
+    ``P`` batched sweeps."""
+    y = lu.tri.solve(jnp.moveaxis(b_loc, 0, -1))  # (n, m, P)
+    if lu.S_lu.shape[0] == 0:
+        return jnp.moveaxis(y, -1, 0), jnp.zeros((b_loc.shape[0], 0), y.dtype)
+    zz = jsl.lu_solve((lu.S_lu, lu.S_piv), b_glob.T - jnp.einsum("kia,iap->kp", lu.row, y))
+    x = y - jnp.einsum("iak,kp->iap", lu.X, zz)
+    return jnp.moveaxis(x, -1, 0), zz.T
+
+
 @functools.lru_cache(maxsize=16)
 def _root_fn(model, column, backend):
-    """Jitted ``(params, Y, z) -> (y, jac)`` at a converged root (2D): the observed column
-    and its forward-mode implicit Jacobian, without compiling a Newton loop again."""
+    r"""Jitted ``(params, Y, z) -> (y, jac, dY, dz, lu)`` at a converged 2D root.
 
-    def f(diff, rest, Y, z):
-        params = eqx.combine(diff, rest)
-        Yr, zr = backend.root_state(model, params, Y, z)
-        y = backend.observables(model, params, Yr, zr)[column]
-        return y, y
+    Implicit function theorem (Griewank & Walther 2008, *Evaluating Derivatives*, §15.1):
+    :math:`\partial(Y, z)/\partial p = -J^{-1}\,\partial F/\partial p` for the flat vector
+    ``p`` of the active parameters, with ONE assembly and factorisation of the exact Jacobian
+    ``J`` at the root and one multi-column solve for every parameter; then the observed column
+    ``y`` and its pytree Jacobian ``jac`` (leaves ``(n_y,) + leaf_shape``). ``dY (P, n, m)``,
+    ``dz (P, k)`` (the state's tangents, the next sweep member's predictor) and the factors
+    ``lu`` (its first preconditioner) are returned too."""
+    fn, kw = backend.newton(model)
+    pattern = kw.get("pattern")
 
     def run(params, Y, z):
         diff, rest = eqx.partition(params, _active_spec(model, params))
-        jac, y = jax.jacfwd(f, has_aux=True)(diff, rest, Y, z)
-        return y, jac
+        flat, unravel = ravel_pytree(diff)
+
+        def F(Y_, z_, fl):
+            return fn(Y_, z_, eqx.combine(unravel(fl), rest))
+
+        # ONE linearisation of the residual in (Y, z, p) serves the assembly (its (Y, z)
+        # part, a linear map, assembled by coloured products) and dF/dp (its p part)
+        _, lin = jax.linearize(F, Y, z, flat)
+        zY, zz, zp = jnp.zeros_like(Y), jnp.zeros_like(z), jnp.zeros_like(flat)
+        jac = _solver.structured_jacobian(lambda a, b, _: lin(a, b, zp), Y, z, None, pattern)
+        lu = _solver.factor_bordered(jac)
+        eye = jnp.eye(flat.shape[0], dtype=flat.dtype)
+        dF_loc, dF_glob = jax.vmap(lambda e: lin(zY, zz, e))(eye)
+        dY, dz = _solve_columns(lu, -dF_loc, -dF_glob)
+
+        def h(Y_, z_, fl):
+            return backend.observables(model, eqx.combine(unravel(fl), rest), Y_, z_)[column]
+
+        y, lin_h = jax.linearize(h, Y, z, flat)
+        dy = jax.vmap(lin_h)(dY, dz, eye)  # (P, n_y)
+        jac = jax.vmap(unravel, in_axes=1)(dy)
+        return y, jac, dY, dz, lu
 
     return jax.jit(run)
+
+
+@functools.lru_cache(maxsize=16)
+def _newton_fn(model, backend):
+    r"""Jitted warm Newton-Krylov solve of a 2D cell, ``(params, Ya, za, Yb, zb, lu, refresh)
+    -> (solution, took_a)``: it starts from ``(Ya, za)`` (a predictor) or ``(Yb, zb)`` (the
+    previous root), whichever is nearer the root by the chord-Newton estimate
+    :math:`\|\tilde J^{-1} F\|_\infty` with ``lu`` as :math:`\tilde J` (a non-finite one
+    loses; the residual itself is a poor judge: one stiff row near a wall can dominate it
+    while the state is ten times closer), preconditioned by ``lu`` until the solver's refresh
+    rules replace it (``refresh``: assemble at the start instead). One program for every warm
+    start of the model."""
+    fn, kw = backend.newton(model)
+
+    def run(params, Ya, za, Yb, zb, lu, refresh):
+        def norm(Y_, z_):
+            dY, dz = lu.solve(*fn(Y_, z_, params))
+            r = jnp.maximum(jnp.max(jnp.abs(dY)), jnp.max(jnp.abs(dz), initial=0.0))
+            return jnp.where(jnp.isfinite(r), r, jnp.inf)
+
+        na, nb = jax.vmap(norm)(jnp.stack([Ya, Yb]), jnp.stack([za, zb]))
+        took_a = na <= nb
+        Y0, z0 = jnp.where(took_a, Ya, Yb), jnp.where(took_a, za, zb)
+        sol = _solver.solve_structured(fn, Y0, z0, params, **kw, preconditioner=lu,
+                                       refresh_first=refresh)
+        return sol, took_a
+
+    return jax.jit(run)
+
+
+class _Root(NamedTuple):
+    """A converged 2D member, as the next member of a sweep uses it: its unconstrained
+    parameters ``u`` (flat, active ones), state, tangents ``dY, dz`` per unit of ``u`` and
+    the factorisation ``lu`` of the Jacobian at the root."""
+
+    u: np.ndarray
+    Y: Any
+    z: Any
+    dY: np.ndarray
+    dz: np.ndarray
+    lu: Any
+
+
+def _flat_transforms(model, params) -> list[str]:
+    """The transform ("log", "logit", "identity") of each entry of the flat active
+    parameter vector (:func:`jax.flatten_util.ravel_pytree` order)."""
+    diff, _ = eqx.partition(params, _active_spec(model, params))
+    out = []
+    for path, leaf in jax.tree_util.tree_flatten_with_path(diff)[0]:
+        out += [TRANSFORMS.get(path[0].name, "identity")] * int(np.size(leaf))
+    return out
+
+
+def _unconstrained(model, params):
+    r"""``(u, dp/du)`` of the flat active parameters (:mod:`inference.parameters`'
+    transforms: ``ln`` on (0, inf), ``logit`` on (0, 1)); numpy, on the host."""
+    diff, _ = eqx.partition(params, _active_spec(model, params))
+    p = np.asarray(ravel_pytree(diff)[0], dtype=float)
+    kind = np.array(_flat_transforms(model, params))
+    log, logit = kind == "log", kind == "logit"
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(log, np.log(p), np.where(logit, np.log(p) - np.log1p(-p), p))
+    dpdu = np.where(log, p, np.where(logit, p * (1.0 - p), 1.0))
+    return u, dpdu
+
+
+def _zero_lu(Y, z):
+    n, m = np.shape(Y)
+    return _solver.BorderedLU.zeros(n, m, np.shape(z)[0], jnp.result_type(Y))
+
+
+def _root_record(model, params, Y, z, dY, dz, lu) -> _Root:
+    u, dpdu = _unconstrained(model, params)
+    dpdu = np.where(np.isfinite(dpdu), dpdu, 0.0)
+    return _Root(u, Y, z, np.asarray(dY) * dpdu[:, None, None], np.asarray(dz) * dpdu[:, None],
+                 lu)
+
+
+def _predict(prev: _Root, prev2: _Root | None, u):
+    r"""Predictor at unconstrained parameters ``u`` from the last root (tangent, first
+    order) and, when the last three members are collinear in ``u``, the one before it
+    (Hermite: the quadratic through both roots with the last tangent). ``None`` if ``u``
+    cannot be compared (e.g. St = inf on one side)."""
+    du = u - prev.u
+    if not np.all(np.isfinite(du)):
+        return None
+    Y = np.asarray(prev.Y) + np.tensordot(du, prev.dY, axes=1)
+    z = np.asarray(prev.z) + du @ prev.dz
+    if prev2 is not None:
+        d0 = prev.u - prev2.u
+        h = float(np.linalg.norm(d0))
+        if np.all(np.isfinite(d0)) and h > 0:
+            e = d0 / h
+            t = float(du @ e)
+            if np.linalg.norm(du - t * e) <= 1e-9 * max(abs(t), h):  # on the same line
+                # Y(s) = Y1 + T1 s + c s^2 through Y(-h) = Y0, with T1 = dY/du . e
+                cY = (np.asarray(prev2.Y) - np.asarray(prev.Y)
+                      + h * np.tensordot(e, prev.dY, axes=1)) / h**2
+                cz = (np.asarray(prev2.z) - np.asarray(prev.z) + h * (e @ prev.dz)) / h**2
+                Y, z = Y + cY * t**2, z + cz * t**2
+    return Y, z
+
+
+def _at_root(model, params, Y, z, ok, steps, column, backend):
+    y, jac, dY, dz, lu = _root_fn(model, column, backend)(params, Y, z)
+    ok = ok and bool(jnp.all(jnp.isfinite(y)))
+    ev = _to_numpy(Evaluation(y, jac, Y, z, jnp.asarray(ok), jnp.asarray(steps)))
+    return ev, (_root_record(model, params, Y, z, dY, dz, lu) if ok else None)
+
+
+def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=None):
+    """``(Evaluation, _Root or None)`` of a 2D cell: cold (robust solve) without a start,
+    warm from ``(Y0, z0)``, or a continuation step from the sweep's last roots ``prev``,
+    ``prev2`` (predictor-corrector, module docstring)."""
+    if prev is not None:
+        u, _ = _unconstrained(model, params)
+        pred = _predict(prev, prev2, u)
+        Ya, za = (prev.Y, prev.z) if pred is None else pred
+        t0 = time.perf_counter()
+        sol, took = _newton_fn(model, backend)(params, jnp.asarray(Ya), jnp.asarray(za),
+                                               jnp.asarray(prev.Y), jnp.asarray(prev.z),
+                                               prev.lu, jnp.asarray(False))
+        Y, z, ok, steps = sol.Y, sol.z, bool(_successful(sol)), int(sol.steps)
+        t1 = time.perf_counter()
+        out = _at_root(model, params, Y, z, ok, steps, column, backend)
+        LAST_SWEEP.append(dict(steps=steps, gmres=int(sol.linear_iterations),
+                               refreshes=int(sol.jacobian_refreshes), predictor=bool(took),
+                               ok=ok, newton_s=t1 - t0, root_s=time.perf_counter() - t1))
+        return out
+    elif Y0 is None:
+        Y, z, ok = backend.robust(model, params)
+        steps = -1
+    else:
+        Y0, z0 = jnp.asarray(Y0), jnp.asarray(z0)
+        sol, _ = _newton_fn(model, backend)(params, Y0, z0, Y0, z0, _zero_lu(Y0, z0),
+                                            jnp.asarray(True))
+        Y, z, ok, steps = sol.Y, sol.z, bool(_successful(sol)), int(sol.steps)
+    return _at_root(model, params, Y, z, ok, steps, column, backend)
 
 
 def _evaluate_2d(model, params, Y0, z0, column, backend) -> Evaluation:
     """2D: Newton-Krylov from ``(Y0, z0)`` (or the default guess, then the robust solve),
     then the implicit Jacobian at the root."""
-    if Y0 is None:
-        Y, z, ok = backend.robust(model, params)
-        steps = -1
-    else:
-        sol = backend.solve(model, params, jnp.asarray(Y0), jnp.asarray(z0))
-        Y, z, ok, steps = sol.Y, sol.z, bool(_successful(sol)), int(sol.steps)
-    y, jac = _root_fn(model, column, backend)(params, Y, z)
-    ok = ok and bool(jnp.all(jnp.isfinite(y)))
-    return _to_numpy(Evaluation(y, jac, Y, z, jnp.asarray(ok), jnp.asarray(steps)))
+    return _evaluate_2d_full(model, params, Y0, z0, column, backend)[0]
+
+
+#: per warm sweep member of the last 2D sweeps (diagnostics for the benchmarks): Newton
+#: steps, GMRES iterations, preconditioner refreshes, whether the predictor was the start
+LAST_SWEEP: list = []
 
 
 @functools.lru_cache(maxsize=16)
@@ -198,10 +397,10 @@ def evaluate(model, params, Y0=None, z0=None, *, column: str = "sqrtT_over_dU",
 
     Warm-started from ``(Y0, z0)`` when given. Otherwise, 1D: a cold solve (a chunk of copies
     of the batched program, so no extra compilation), and if that fails the backend's robust
-    solve followed by a warm evaluation. 2D: the solver of ``gasgrain solve`` (warm from
-    ``(Y0, z0)``, else its robust cold solve: 1D profile as the guess, Stokes continuation if
-    needed), then the implicit Jacobian at its root (:func:`gasgrain.scenes.couette.
-    root_state`): no Newton loop is compiled twice.
+    solve followed by a warm evaluation. 2D: warm, the Newton-Krylov program of
+    :func:`_newton_fn` from ``(Y0, z0)``; cold, the robust solve of ``gasgrain solve`` (1D
+    profile as the guess, Stokes continuation if needed); then the implicit Jacobian at the
+    root (:func:`_root_fn`).
     Check ``ok`` in the result.
     """
     if model.nz:
@@ -220,17 +419,20 @@ def evaluate(model, params, Y0=None, z0=None, *, column: str = "sqrtT_over_dU",
 
 
 def _sweep(model, params_batch, n, column, backend, progress) -> Evaluation:
+    """2D sweep: each member a continuation step from the last converged ones (predictor-
+    corrector, module docstring); a member whose step fails is solved cold."""
     host = jax.tree.map(np.asarray, params_batch)
-    out, state = [], None
+    out, prev, prev2 = [], None, None
+    LAST_SWEEP.clear()
     for i in progress_bar(range(n), desc="warm-started solves", disable=not progress):
         p = jax.tree.map(lambda a, i=i: jnp.asarray(a[i]), host)
         ev = None
-        if state is not None:
-            ev = evaluate(model, p, *state, column=column, backend=backend)
+        if prev is not None:
+            ev, root = _evaluate_2d_full(model, p, None, None, column, backend, prev, prev2)
         if ev is None or not bool(ev.ok):
-            ev = evaluate(model, p, column=column, backend=backend)
-        if bool(ev.ok):
-            state = (ev.Y, ev.z)
+            ev, root = _evaluate_2d_full(model, p, None, None, column, backend)
+        if root is not None:
+            prev, prev2 = root, prev
         out.append(ev)
     return Evaluation(*jax.tree.map(lambda *xs: np.stack(xs), *[tuple(e) for e in out]))
 
