@@ -31,9 +31,16 @@ sweep). Writes ``benchmarks/results/inference_2d.md``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
+
+# One BLAS/LAPACK thread (before numpy/jaxlib load): on the loaded 2-core machine the
+# factorisations' LAPACK threads made single timings of the Jacobian program 0.2 s or 4 s at
+# random; both sides of every ratio run under the same setting (recorded in the results).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import numpy as np
 
@@ -158,7 +165,9 @@ def main(argv=None) -> int:
     uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     text = "\n".join([
         "# Inverse problems on the 2D cell (issue 10)", "",
-        *machine_markdown(info), "",
+        *machine_markdown(info),
+        "- threads: " + ", ".join(f"{v}={os.environ.get(v)}" for v in (
+            "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")), "",
         f"`uptime` at the end: {uptime}. The machine is shared with other agents: absolute "
         "times are noise; each ratio compares two timings of the same run.", "",
         f"Scene `microgravity-cell` ({', '.join(POINT)}), {nr} x {nz} cells, float64. "

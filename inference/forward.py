@@ -31,7 +31,8 @@ the predictor is the tangent at the previous root, :math:`Y_k \approx Y_{k-1} +
 Jacobian of the previous member already computed), made quadratic (Hermite) when the last
 three members lie on one straight line in :math:`\vartheta`; the corrector is Newton-Krylov
 preconditioned by the factorisation at the previous root (no assembly until it goes stale),
-started from whichever of predictor and previous root has the smaller residual.
+started from whichever of predictor and previous root is nearer the root by one chord-Newton
+step with that factorisation (:func:`_newton_fn`).
 
 The physics backend (steady solve with info, observed profile) is a :class:`Backend`; the
 default one serves both dimensions (:func:`gasgrain.scenes.couette.profile` gives the

@@ -14,14 +14,15 @@ Jacobian at the 2D root (tangent solves on the factorisation at the root).
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 import pytest
 
 from gasgrain.cli.main import main
 from gasgrain.scenes.couette import model_from_scene, params_from_scene
 from gasgrain.scenes.spec import load_scene
-from inference import fit, measured, sensitivity
-from inference.parameters import set_values
+from inference import fit, forward, measured, sensitivity
+from inference.parameters import set_values, stack_params
 
 
 SCENE = ("microgravity-cell", ["geometry.cells=16", "geometry.cells_z=6",
@@ -73,6 +74,74 @@ def test_sensitivities_agree_with_central_differences(cell):
     assert sm.S.shape == (1, model.nr, 3)
     assert np.all(np.abs(sm.S).max(axis=(0, 1)) > 1e-3)  # every parameter matters
     assert sm.fd_max_rel_diff <= 1e-5, sm.fd_max_rel_diff
+
+
+def test_sweep_continuation_equals_cold_evaluations(cell):
+    """A Stokes sweep (predictor-corrector along ln St) reaches the same roots, profiles and
+    Jacobians as independent cold evaluations; the Hermite predictor is the start of every
+    member after the second and no corrector has to refresh its preconditioner."""
+    _, model, params = cell
+    members = [set_values(params, ("stokes",), np.array([s])) for s in (200.0, 120.0, 70.0,
+                                                                        40.0)]
+    sw = forward.evaluate_batch(model, stack_params(members), progress=False)
+    stats = list(forward.LAST_SWEEP)
+    assert sw.ok.all() and len(stats) == 3
+    assert all(s["ok"] and s["predictor"] and s["refreshes"] == 0 for s in stats[1:]), stats
+    for k, p in enumerate(members):
+        cold = forward.evaluate(model, p)
+        assert cold.ok
+        np.testing.assert_allclose(sw.y[k], cold.y, rtol=0, atol=1e-8)
+        for a, b in zip(jax.tree.leaves(sw.jac), jax.tree.leaves(cold.jac)):
+            np.testing.assert_allclose(a[k], b, rtol=1e-6, atol=1e-8 * np.abs(b).max())
+
+
+def test_sweep_newton_options_are_the_drivers(cell):
+    """The sweep's corrector solves with the driver's settings (tolerance floor, pseudo-time
+    mask, Krylov, block pattern), only with the warm pseudo time step."""
+    from gasgrain.scenes import couette
+    from gasgrain.scenes.couette import solve as couette_solve
+
+    _, model, _ = cell
+    _, kw = forward._couette_newton(model)
+    ref = dict(couette_solve._solver_kwargs(model), ptc_dt0=couette.PTC_DT0_WARM)
+    assert set(kw) == set(ref)
+    for k, v in ref.items():
+        if k == "pattern":
+            np.testing.assert_array_equal(kw[k].colours, v.colours)
+            np.testing.assert_array_equal(kw[k].candidates, v.candidates)
+        else:
+            np.testing.assert_array_equal(np.asarray(kw[k]), np.asarray(v), err_msg=k)
+
+
+def test_hermite_predictor_is_exact_on_quadratic_paths():
+    """On a state quadratic in the parameters along a line the Hermite predictor (last two
+    roots, last tangent) is exact; off the line it falls back to the tangent (first order)."""
+    rng = np.random.default_rng(3)
+    A, B, C = (rng.normal(size=(2, 5, 3)) for _ in range(3))
+    a, c = rng.normal(size=2), rng.normal(size=2)
+    e = np.array([0.6, 0.8])  # the line u(s) = u0 + s e
+
+    def root(u):
+        s_ = (u - u0) @ e
+        Y = A[0] + B[0] * s_ + C[0] * s_**2
+        # dY/du: the derivative along e only (the state depends on s alone)
+        dY = np.stack([(B[0] + 2 * C[0] * s_) * e[i] for i in range(2)])
+        z = np.array([a @ e * s_ + c @ e * s_**2])
+        dz = np.stack([[(a @ e + 2 * c @ e * s_) * e[i]] for i in range(2)])
+        return forward._Root(u, Y, z, dY, dz, None)
+
+    u0 = np.array([0.3, -1.0])
+    r0, r1 = root(u0), root(u0 + 0.5 * e)
+    target = root(u0 + 1.2 * e)
+    Y, z = forward._predict(r1, r0, target.u)
+    np.testing.assert_allclose(Y, target.Y, atol=1e-12)
+    np.testing.assert_allclose(z, target.z, atol=1e-12)
+    Yt, _ = forward._predict(r1, None, target.u)  # tangent only: error C (0.7)^2
+    np.testing.assert_allclose(Yt + C[0] * 0.7**2, target.Y, atol=1e-12)
+    off = target.u + np.array([0.8, -0.6]) * 0.1  # not on the line: first order only
+    Yo, _ = forward._predict(r1, r0, off)
+    np.testing.assert_allclose(Yo, forward._predict(r1, None, off)[0], atol=0)
+    assert forward._predict(r1, r0, np.array([np.inf, 0.0])) is None
 
 
 def test_bilinear_point_interpolation_is_exact_on_bilinear_fields():
