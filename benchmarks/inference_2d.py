@@ -17,9 +17,10 @@ Measured in ONE run on one machine, after compilation (compile times reported ap
    evaluations (``forward.evaluate`` without a start: 1D guess, 2D Newton-Krylov, Jacobian).
    Target: >= 3x faster. The range stops at St = 30 because at St = 20 the cold solve of this
    cell fails (its 1D guess does not converge and the Stokes continuation takes minutes), so
-   both sides compare the same 16 converged members. The sweep's time is the best of
-   ``--repeats`` whole sweeps; the cold time is the sum over members of each member's best
-   of ``--repeats`` (so load spikes inflate neither side).
+   both sides compare the same 16 converged members. Each side's time is the sum over the
+   members of each member's best of ``--repeats`` (the sweep repeated whole, each member's
+   time taken inside it; so load spikes inflate neither side); the best whole sweep is
+   reported too.
 
 Default grid 64 x 16 (``--cells``, ``--cells-z``), scene ``microgravity-cell`` (P1 Fig. 2
 cell, St = 50) with the Torquato g0 at nu_mean = 0.3 (converges from cold at every St of the
@@ -117,11 +118,13 @@ def main(argv=None) -> int:
     members = [set_values(params, ("stokes",), np.array([s])) for s in St]
     batch = stack_params(members)
     sw = forward.evaluate_batch(model, batch, progress=False)
-    t_sweep = np.inf
+    t_sweep_whole, t_sweep_members = np.inf, np.full(n_sweep, np.inf)
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         sw = forward.evaluate_batch(model, batch, progress=False)
-        t_sweep = min(t_sweep, time.perf_counter() - t0)
+        t_sweep_whole = min(t_sweep_whole, time.perf_counter() - t0)
+        t_sweep_members = np.minimum(t_sweep_members, forward.LAST_SWEEP_MEMBER_S)
+    t_sweep = float(t_sweep_members.sum())
     stats = list(forward.LAST_SWEEP)
     t_members = np.full(n_sweep, np.inf)
     cold = [None] * n_sweep
@@ -175,13 +178,15 @@ def main(argv=None) -> int:
         f"whole run {time.perf_counter() - t_all:.0f} s.", "",
         "| measurement | time | ratio / result | target | met |", "|---|---|---|---|---|",
         *[f"| {a} | {b} | {c} | {d} | {e} |" for a, b, c, d, e in rows], "",
+        f"Best whole sweep: {t_sweep_whole:.2f} s (ratio {t_cold / t_sweep_whole:.2f}x).", "",
         f"Sweep: all members converged: {bool(sw.ok.all())}; cold: {ok_cold}; max "
         f"|y_sweep - y_cold| = {dy:.1e}, max |jac_sweep - jac_cold| = {djac:.1e}. "
         f"Fit converged: {res.converged} ({res.message}).", "",
         f"Sweep members after the first (a cold evaluation): Newton steps "
         f"{warm_steps} (cold solves take about 6 plus the 1D guess's), GMRES iterations "
         f"{warm_gmres}, preconditioner refreshes {warm_refresh} in all, predictor chosen as "
-        f"the start {n_pred} of {len(stats)} times. Median per member: corrector "
+        f"the start {n_pred} of {len(stats)} times (Hermite, trusted without comparison, "
+        f"{sum(s_['hermite'] for s_ in stats)}). Median per member: corrector "
         f"{newton_med:.3f} s, Jacobian at the root {root_med:.3f} s (the Jacobian program alone, "
         f"best of {args.repeats}: {t_root:.3f} s; one cold solve {t_cold_solve:.3f} s).", "",
     ])

@@ -31,8 +31,8 @@ the predictor is the tangent at the previous root, :math:`Y_k \approx Y_{k-1} +
 Jacobian of the previous member already computed), made quadratic (Hermite) when the last
 three members lie on one straight line in :math:`\vartheta`; the corrector is Newton-Krylov
 preconditioned by the factorisation at the previous root (no assembly until it goes stale),
-started from whichever of predictor and previous root is nearer the root by one chord-Newton
-step with that factorisation (:func:`_newton_fn`).
+started from the predictor (first order: from whichever of predictor and previous root is
+nearer the root by one chord-Newton step with that factorisation, :func:`_newton_fn`).
 
 The physics backend (steady solve with info, observed profile) is a :class:`Backend`; the
 default one serves both dimensions (:func:`gasgrain.scenes.couette.profile` gives the
@@ -226,8 +226,9 @@ def _root_fn(model, column, backend):
 @functools.lru_cache(maxsize=16)
 def _newton_fn(model, backend):
     r"""Jitted warm Newton-Krylov solve of a 2D cell, ``(params, Ya, za, Yb, zb, lu, refresh)
-    -> (solution, took_a)``: it starts from ``(Ya, za)`` (a predictor) or ``(Yb, zb)`` (the
-    previous root), whichever is nearer the root by the chord-Newton estimate
+    select) -> (solution, took_a)``: it starts from ``(Ya, za)`` (a predictor) or, if
+    ``select``, from ``(Yb, zb)`` (the previous root) when that is nearer the root by the
+    chord-Newton estimate
     :math:`\|\tilde J^{-1} F\|_\infty` with ``lu`` as :math:`\tilde J` (a non-finite one
     loses; the residual itself is a poor judge: one stiff row near a wall can dominate it
     while the state is ten times closer), preconditioned by ``lu`` until the solver's refresh
@@ -235,14 +236,16 @@ def _newton_fn(model, backend):
     start of the model."""
     fn, kw = backend.newton(model)
 
-    def run(params, Ya, za, Yb, zb, lu, refresh):
+    def run(params, Ya, za, Yb, zb, lu, refresh, select):
         def norm(Y_, z_):
             dY, dz = lu.solve(*fn(Y_, z_, params))
             r = jnp.maximum(jnp.max(jnp.abs(dY)), jnp.max(jnp.abs(dz), initial=0.0))
             return jnp.where(jnp.isfinite(r), r, jnp.inf)
 
-        na, nb = jax.vmap(norm)(jnp.stack([Ya, Yb]), jnp.stack([za, zb]))
-        took_a = na <= nb
+        def choose():
+            return norm(Ya, za) <= norm(Yb, zb)
+
+        took_a = jax.lax.cond(select, choose, lambda: jnp.asarray(True))
         Y0, z0 = jnp.where(took_a, Ya, Yb), jnp.where(took_a, za, zb)
         sol = _solver.solve_structured(fn, Y0, z0, params, **kw, preconditioner=lu,
                                        refresh_first=refresh)
@@ -299,7 +302,7 @@ def _root_record(model, params, Y, z, dY, dz, lu) -> _Root:
                  lu)
 
 
-def _predict(prev: _Root, prev2: _Root | None, u):
+def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
     r"""Predictor at unconstrained parameters ``u`` from the last root (tangent, first
     order) and, when the last three members are collinear in ``u``, the one before it
     (Hermite: the quadratic through both roots with the last tangent). ``None`` if ``u``
@@ -321,6 +324,8 @@ def _predict(prev: _Root, prev2: _Root | None, u):
                       + h * np.tensordot(e, prev.dY, axes=1)) / h**2
                 cz = (np.asarray(prev2.z) - np.asarray(prev.z) + h * (e @ prev.dz)) / h**2
                 Y, z = Y + cY * t**2, z + cz * t**2
+                if info is not None:
+                    info["hermite"] = True
     return Y, z
 
 
@@ -337,18 +342,22 @@ def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=N
     ``prev2`` (predictor-corrector, module docstring)."""
     if prev is not None:
         u, _ = _unconstrained(model, params)
-        pred = _predict(prev, prev2, u)
+        how = {}
+        pred = _predict(prev, prev2, u, how)
         Ya, za = (prev.Y, prev.z) if pred is None else pred
+        # a Hermite predictor (three members on a line) is trusted without the comparison
+        select = jnp.asarray(pred is not None and not how.get("hermite", False))
         t0 = time.perf_counter()
         sol, took = _newton_fn(model, backend)(params, jnp.asarray(Ya), jnp.asarray(za),
                                                jnp.asarray(prev.Y), jnp.asarray(prev.z),
-                                               prev.lu, jnp.asarray(False))
+                                               prev.lu, jnp.asarray(False), select)
         Y, z, ok, steps = sol.Y, sol.z, bool(_successful(sol)), int(sol.steps)
         t1 = time.perf_counter()
         out = _at_root(model, params, Y, z, ok, steps, column, backend)
         LAST_SWEEP.append(dict(steps=steps, gmres=int(sol.linear_iterations),
                                refreshes=int(sol.jacobian_refreshes), predictor=bool(took),
-                               ok=ok, newton_s=t1 - t0, root_s=time.perf_counter() - t1))
+                               hermite=how.get("hermite", False), ok=ok, newton_s=t1 - t0,
+                               root_s=time.perf_counter() - t1))
         return out
     elif Y0 is None:
         Y, z, ok = backend.robust(model, params)
@@ -356,7 +365,7 @@ def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=N
     else:
         Y0, z0 = jnp.asarray(Y0), jnp.asarray(z0)
         sol, _ = _newton_fn(model, backend)(params, Y0, z0, Y0, z0, _zero_lu(Y0, z0),
-                                            jnp.asarray(True))
+                                            jnp.asarray(True), jnp.asarray(False))
         Y, z, ok, steps = sol.Y, sol.z, bool(_successful(sol)), int(sol.steps)
     return _at_root(model, params, Y, z, ok, steps, column, backend)
 
@@ -370,6 +379,8 @@ def _evaluate_2d(model, params, Y0, z0, column, backend) -> Evaluation:
 #: per warm sweep member of the last 2D sweeps (diagnostics for the benchmarks): Newton
 #: steps, GMRES iterations, preconditioner refreshes, whether the predictor was the start
 LAST_SWEEP: list = []
+#: wall time of every member of the last 2D sweep (the first one a cold evaluation)
+LAST_SWEEP_MEMBER_S: list = []
 
 
 @functools.lru_cache(maxsize=16)
@@ -425,15 +436,17 @@ def _sweep(model, params_batch, n, column, backend, progress) -> Evaluation:
     host = jax.tree.map(np.asarray, params_batch)
     out, prev, prev2 = [], None, None
     LAST_SWEEP.clear()
+    LAST_SWEEP_MEMBER_S.clear()
     for i in progress_bar(range(n), desc="warm-started solves", disable=not progress):
         p = jax.tree.map(lambda a, i=i: jnp.asarray(a[i]), host)
-        ev = None
+        ev, t0 = None, time.perf_counter()
         if prev is not None:
             ev, root = _evaluate_2d_full(model, p, None, None, column, backend, prev, prev2)
         if ev is None or not bool(ev.ok):
             ev, root = _evaluate_2d_full(model, p, None, None, column, backend)
         if root is not None:
             prev, prev2 = root, prev
+        LAST_SWEEP_MEMBER_S.append(time.perf_counter() - t0)
         out.append(ev)
     return Evaluation(*jax.tree.map(lambda *xs: np.stack(xs), *[tuple(e) for e in out]))
 
@@ -496,9 +509,11 @@ def evaluate_batch(model, params_batch, *, column: str = "sqrtT_over_dU",
     sharded over the local devices (``shard=True``), with a progress bar over chunks. Members
     that did not converge are then repaired by warm-started continuation (``repair=True``).
 
-    A 2D cell is swept instead: each member is warm-started from the last converged one (the
-    first cold, see :func:`evaluate`), which costs a few Newton steps per member where a cold
-    2D solve costs many; a failed warm start falls back to a cold solve.
+    A 2D cell is swept instead, in the batch's order: each member is a predictor-corrector
+    continuation step from the last converged ones (module docstring; the first member cold,
+    see :func:`evaluate`): 2-4 Newton-Krylov steps without a new factorisation where a cold
+    2D solve takes ~6 and two; a failed step falls back to a cold solve. Order the batch
+    along a path (e.g. St descending) for the best predictions.
     """
     leaves = jax.tree.leaves(params_batch)
     n = int(np.shape(leaves[0])[0])
