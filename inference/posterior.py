@@ -25,6 +25,15 @@ chains start near its optimum. ``algorithm="rwm"`` runs random-walk Metropolis
 proposal whose covariance is adapted the same way (scaled by a factor tuned towards an
 acceptance of 0.234, Roberts, Gelman & Gilks 1997): the baseline of the benchmark.
 
+Coordinates. The chains may move in reparametrised coordinates :math:`\phi` with
+:math:`\vartheta = \vartheta(\phi)` (:mod:`inference.reparam`): the target is then
+:math:`\ln\pi(\vartheta(\phi)) + \ln|\det\partial\vartheta/\partial\phi|`, the same posterior,
+and the draws are mapped back to :math:`\vartheta` and the values. By default (``reparam=
+"auto"``), when ``rdiss_scale`` and ``e`` are both sampled, these are the dissipation
+coordinates (u = log total dissipation, v = log ratio of gas to collisional dissipation),
+which turn the L-shaped (ln R, logit e) ridge of a temperature profile into a nearly straight
+band that one metric fits.
+
 One log-density evaluation is **one steady solve**, warm-started from the converged state of
 the chain's current position (so each trajectory is solved from its starting point) and
 differentiated implicitly (:func:`gasgrain.scenes.couette.steady_state`): a first, non-
@@ -64,6 +73,7 @@ from .measured import MeasuredProfile, interpolation_matrix
 from .parameters import expand_names, from_unconstrained, get_values, set_values, \
     to_unconstrained, dvalue_dtheta
 from .priors import log_prior, priors_for, support
+from .reparam import IDENTITY, Reparam, choose as choose_reparam
 
 
 __all__ = ["PosteriorResult", "LogDensity", "sample", "predictive", "laplace_from_fit",
@@ -118,6 +128,18 @@ class LogDensity:
     priors: tuple
     column: str = "sqrtT_over_dU"
     backend: Any = forward.COUETTE_1D
+    reparam: Reparam = IDENTITY  # the sampler moves in phi, theta = reparam.to_theta(phi)
+
+    def log_prior_phi(self, phi):
+        r"""``(theta, ln p_phi(phi), inside)``: the prior of :mod:`inference.priors` at
+        :math:`\vartheta(\phi)` plus :math:`\ln|\det\partial\vartheta/\partial\phi|`
+        (:mod:`inference.reparam`; zero for the identity), and whether the point lies inside
+        the support."""
+        rp = self.reparam
+        theta = rp.to_theta(phi)
+        lp = log_prior(self.priors, theta) + rp.log_det(phi)
+        ins = jnp.isfinite(lp) & rp.valid(phi)
+        return theta, jnp.where(ins, lp, -jnp.inf), ins
 
     def params_at(self, params, theta):
         return set_values(params, self.names, from_unconstrained(self.names, theta))
@@ -149,7 +171,8 @@ class LogDensity:
         return _safe_loglik(self, theta, Y0, z0, params, problem)
 
     def make(self, params, problem, Y0, z0):
-        """``theta -> ln pi(theta)`` for a chain whose converged state is ``(Y0, z0)``."""
+        """``phi -> ln pi(phi)`` for a chain whose converged state is ``(Y0, z0)`` (``phi`` is
+        ``theta`` without a reparametrisation)."""
 
         def inside(theta):
             ll, (_, _, ok) = self.loglik(theta, Y0, z0, params, problem)
@@ -158,27 +181,25 @@ class LogDensity:
         def outside(theta):
             return jnp.asarray(-jnp.inf, dtype=theta.dtype), jnp.asarray(False)
 
-        def logdensity(theta):
-            lp = log_prior(self.priors, theta)
-            ins = jnp.isfinite(lp)
+        def logdensity(phi):
+            theta, lp, ins = self.log_prior_phi(phi)
             ll, failed = jax.lax.cond(ins, inside, outside, theta)
             jax.debug.callback(_count, ~ins, failed)
-            return ll + jnp.where(ins, lp, -jnp.inf)
+            return ll + lp
 
         return logdensity
 
-    def value_grad_state(self, params, problem, theta, Y0, z0):
-        """``(ln pi, grad, Y, z, ok)`` at ``theta`` from ``(Y0, z0)`` (one solve)."""
-        def f(th):
-            lp = log_prior(self.priors, th)
-            ins = jnp.isfinite(lp)
+    def value_grad_state(self, params, problem, phi, Y0, z0):
+        """``(ln pi, grad, Y, z, ok)`` at ``phi`` from ``(Y0, z0)`` (one solve)."""
+        def f(ph):
+            th, lp, ins = self.log_prior_phi(ph)
             ll, (Y, z, ok) = jax.lax.cond(
                 ins, lambda t: self.loglik(t, Y0, z0, params, problem),
                 lambda t: (jnp.asarray(-jnp.inf, t.dtype), (Y0, z0, jnp.asarray(False))), th)
             jax.debug.callback(_count, ~ins, ins & ~ok)
-            return ll + jnp.where(ins, lp, -jnp.inf), (Y, z, ok)
+            return ll + lp, (Y, z, ok)
 
-        (val, (Y, z, ok)), g = jax.value_and_grad(f, has_aux=True)(theta)
+        (val, (Y, z, ok)), g = jax.value_and_grad(f, has_aux=True)(phi)
         return val, g, Y, z, ok
 
 
@@ -206,7 +227,7 @@ _safe_loglik.defvjp(_safe_fwd, _safe_bwd)
 
 
 class ChainState(NamedTuple):
-    theta: Any  # (p,)
+    theta: Any  # (p,) the sampler's coordinates phi (= theta without a reparametrisation)
     logdensity: Any
     grad: Any  # (p,)
     Y: Any  # converged state at theta: the warm start of the next trajectory
@@ -410,6 +431,8 @@ class PosteriorResult:
     fit_values: np.ndarray | None = None
     fit_stderr: np.ndarray | None = None
     state: tuple | None = None  # a converged (Y, z) near the posterior (the fit's)
+    phi: np.ndarray | None = None  # (chains, draws, p) sampler coordinates (reparametrised)
+    reparam: dict | None = None  # the sampling coordinates (inference.reparam), as a dict
 
     @property
     def chains(self) -> int:
@@ -438,11 +461,14 @@ class PosteriorResult:
         c, d, p = self.theta.shape
         cols = (["chain", "draw"] + list(self.names) + [f"theta_{n}" for n in self.names]
                 + ["logdensity", "accept", "divergent", "n_leapfrog"])
-        rows = np.column_stack([
-            np.repeat(np.arange(c), d), np.tile(np.arange(d), c),
-            self.values.reshape(-1, p), self.theta.reshape(-1, p), self.logdensity.ravel(),
-            self.accept.ravel(), self.divergent.ravel().astype(int), self.n_leapfrog.ravel()])
-        return cols, rows
+        parts = [np.repeat(np.arange(c), d), np.tile(np.arange(d), c),
+                 self.values.reshape(-1, p), self.theta.reshape(-1, p), self.logdensity.ravel(),
+                 self.accept.ravel(), self.divergent.ravel().astype(int),
+                 self.n_leapfrog.ravel()]
+        if self.phi is not None:  # the sampler's own coordinates (reparametrised)
+            cols += [f"phi_{n}" for n in self.reparam.get("coordinates", self.names)]
+            parts.append(self.phi.reshape(-1, p))
+        return cols, np.column_stack(parts)
 
     def summary(self) -> dict:
         """The ``posterior.json`` contract (see ``gasgrain sample --help``)."""
@@ -477,6 +503,7 @@ class PosteriorResult:
             wall_time_s=float(self.timing["wall_s"]), timing=dict(self.timing),
             ess_min=ess, ess_per_second=float(ess / samp) if samp > 0 else None,
             rhat_max=max(v["rhat"] for v in diag.values()),
+            reparam=self.reparam or dict(kind="none"),
             laplace=None if self.laplace_mean is None else dict(
                 theta_mean=self.laplace_mean.tolist(), theta_cov=self.laplace_cov.tolist()),
         )
@@ -497,7 +524,8 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
            draws: int = 1000, warmup: int = 500, seed: int = 0, algorithm: str = "nuts",
            max_doublings: int = 8, target_accept: float | None = None, dense: bool = True,
            fit=None, init_spread: float = 0.5, progress: bool = False,
-           column: str = "sqrtT_over_dU", backend=forward.COUETTE_1D) -> PosteriorResult:
+           column: str = "sqrtT_over_dU", backend=None, reparam="auto",
+           max_sampling_s: float | None = None) -> PosteriorResult:
     """Draw from the posterior of ``names`` given ``data`` (module docstring).
 
     Parameters
@@ -514,6 +542,14 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
     fit : a :class:`inference.fit.FitResult` of the same problem (else one is run), giving the
         initial positions, the initial mass matrix and the Laplace approximation
     init_spread : chains start at the fit's optimum plus ``init_spread`` times a Laplace draw
+    backend : the forward model (default: the cell, 1D or 2D, depth-averaged profile)
+    reparam : the sampling coordinates (:mod:`inference.reparam`): ``"auto"`` (default: the
+        dissipation coordinates (u, v) when both ``rdiss_scale`` and ``e`` are sampled and
+        the data's leading direction is a sum of the two rates, else none), ``"none"``,
+        ``"dissipation"`` (``ValueError`` where it does not apply) or a
+        :class:`~inference.reparam.Reparam`. The posterior is the same in every case.
+    max_sampling_s : stop the sampling phase after this many seconds (fewer draws; for
+        benchmarks that give two samplers the same wall time)
     """
     t_wall = time.perf_counter()
     names = expand_names(names)
@@ -526,13 +562,22 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
     if draws < 2 or warmup < 0:
         raise ValueError("draws must be >= 2 and warmup >= 0")
     target = target_accept or (0.8 if algorithm == "nuts" else 0.234)
-    ld = LogDensity(model, names, pri, column, backend)
+    if max_sampling_s is not None and jax.process_count() > 1:
+        raise ValueError("max_sampling_s is for single-process runs (the processes would stop "
+                         "at different draws)")
+    backend = backend or forward.COUETTE
     if fit is None:
         from .fit import fit_profile
 
         fit = fit_profile(model, params, data, names, backend=backend, column=column)
     if fit.Y is None:
         raise RuntimeError("the least-squares fit that starts the chains did not converge")
+    if isinstance(reparam, Reparam):
+        rp, rp_note = reparam, ""
+    else:
+        rp, rp_note = choose_reparam(reparam, model, params, data, names, fit,
+                                     backend=backend, column=column)
+    ld = LogDensity(model, names, pri, column, backend, rp)
     th_hat, cov = laplace_from_fit(fit, names)
     supp = np.array([support(q) for q in pri])
     Y_fit, z_fit = np.asarray(fit.Y), np.asarray(fit.z)
@@ -546,6 +591,14 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
     L = np.linalg.cholesky(M + 1e-12 * np.eye(len(names)))
     th0 = centre + init_spread * rng.standard_normal((chains, len(names))) @ L.T
     th0 = np.clip(th0, supp[:, 0] + margin, supp[:, 1] - margin)
+    # into the sampler's coordinates phi (the identity without a reparametrisation): the
+    # positions, and the metric by the Jacobian of theta -> phi at the optimum
+    to_phi = lambda t: np.asarray(rp.from_theta(jnp.asarray(t)))
+    centre_phi, th0 = to_phi(centre), to_phi(th0)
+    if rp.kind != "none":
+        K = np.asarray(jax.jacfwd(rp.from_theta)(jnp.asarray(centre)))
+        M = K @ M @ K.T
+        inv_mass0 = M if dense else np.diag(M).copy()
 
     devices = tuple(jax.devices())
     mesh, new_fn, anchor_fn, step_fn, finish_fn = _programs(
@@ -576,7 +629,7 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
     state, _ = anchor_fn(state, everyone, params_r, prob_r)
     lds = _gather(state.logdensity)
     if not np.all(np.isfinite(lds)):  # restart those chains at the optimum itself
-        th0[~np.isfinite(lds)] = centre
+        th0[~np.isfinite(lds)] = centre_phi
         state, _ = anchor_fn(new_fn(shc(th0), *new_args[1:]), everyone, params_r, prob_r)
         lds = _gather(state.logdensity)
         if not np.all(np.isfinite(lds)):
@@ -588,8 +641,12 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
     def run(n, offset, warm, desc):
         nonlocal state
         rows, infos = [], []
+        t_start = time.perf_counter()
         for i in progress_bar(range(n), desc=desc,
                               disable=not progress or jax.process_index() != 0):
+            if (not warm and max_sampling_s is not None and i >= 2
+                    and time.perf_counter() - t_start > max_sampling_s):
+                break
             st, we = sched[i] if warm else (0, False)
             state, info = step_fn(*step_args(offset + i, st, we, warm))
             # the new position's converged state becomes the chain's warm start
@@ -613,7 +670,8 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
     rows, infos = run(draws, warmup, False, "sampling")
     t2 = time.perf_counter()
     after = _counts()
-    theta = np.stack([r[0] for r in rows], axis=1)
+    phi = np.stack([r[0] for r in rows], axis=1)
+    theta = np.asarray(rp.to_theta(jnp.asarray(phi)))
     lden = np.stack([r[1] for r in rows], axis=1)
     acc = np.stack([i.accept for i in infos], axis=1)
     div = np.stack([i.divergent for i in infos], axis=1)
@@ -633,7 +691,9 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
         logdensity=lden, accept=acc, divergent=div, n_leapfrog=nlf, step_size=fin.step_size,
         inv_mass=fin.inv_mass, counts=counts, timing=timing, seed=int(seed), warmup=int(warmup),
         laplace_mean=th_hat, laplace_cov=cov, fit_values=np.asarray(fit.values),
-        fit_stderr=np.asarray(fit.stderr), state=(Y_fit, z_fit))
+        fit_stderr=np.asarray(fit.stderr), state=(Y_fit, z_fit),
+        phi=None if rp.kind == "none" else phi,
+        reparam=dict(rp.to_dict(names), **({"note": rp_note} if rp_note else {})))
 
 
 def log_density_at(model, params, data: MeasuredProfile, names, thetas, state, *, priors=(),
@@ -693,6 +753,24 @@ def _profile_batch(ld: LogDensity):
     return jax.jit(lambda th, params, Y0, z0: jax.lax.map(lambda t: one(t, params, Y0, z0), th))
 
 
+@functools.lru_cache(maxsize=8)
+def _observed(ld: LogDensity):
+    return jax.jit(lambda params, Y, z: ld.backend.observables(ld.model, params, Y, z)[ld.column])
+
+
+def _profiles_2d(ld: LogDensity, th, params, Y0, z0):
+    """2D: each draw solved by the compiled solver of ``gasgrain solve`` (the one the fit
+    already compiled), warm from the fit's state, so no second 2D Newton loop is compiled."""
+    ys, oks = [], []
+    for t in th:
+        p = ld.params_at(params, jnp.asarray(t))
+        sol = ld.backend.solve(ld.model, p, jnp.asarray(Y0), jnp.asarray(z0))
+        y = np.asarray(_observed(ld)(p, sol.Y, sol.z))
+        oks.append(bool(forward._successful(sol)) and bool(np.all(np.isfinite(y))))
+        ys.append(y)
+    return np.stack(ys), np.array(oks)
+
+
 def predictive(result: PosteriorResult, model, params, data: MeasuredProfile, *,
                n: int = 200, seed: int = 0, column: str = "sqrtT_over_dU",
                backend=forward.COUETTE_1D) -> dict:
@@ -707,7 +785,11 @@ def predictive(result: PosteriorResult, model, params, data: MeasuredProfile, *,
     th = result.theta.reshape(-1, result.theta.shape[-1])
     idx = np.unique(np.linspace(0, th.shape[0] - 1, min(n, th.shape[0])).astype(int))
     Y0, z0 = result.state
-    ys, ok = _profile_batch(ld)(jnp.asarray(th[idx]), params, jnp.asarray(Y0), jnp.asarray(z0))
+    if getattr(model, "nz", 0):
+        ys, ok = _profiles_2d(ld, th[idx], params, Y0, z0)
+    else:
+        ys, ok = _profile_batch(ld)(jnp.asarray(th[idx]), params, jnp.asarray(Y0),
+                                    jnp.asarray(z0))
     ys, ok = np.asarray(ys)[np.asarray(ok)], np.asarray(ok)
     r_model = np.asarray(backend.observables(model, params, jnp.asarray(Y0),
                                              jnp.asarray(z0))["r_over_d"])

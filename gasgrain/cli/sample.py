@@ -16,7 +16,17 @@
   band of sqrt(T)/dU over the data.
 
 Priors (default: flat in the unconstrained coordinate within stated physical bounds) are
-described in :mod:`inference.priors`. The 2D cell is not supported yet (a clear exit 2).
+described in :mod:`inference.priors`. ``--reparam`` chooses the coordinates the chains move
+in (:mod:`inference.reparam`; the posterior is the same): ``auto`` (default) samples the
+dissipation coordinates u = ln(a R + b q), v = ln(a R / (b q)) (q = 1 - e, or 1 - e^2 for the
+Lun dissipation; a, b from the Gauss-Newton matrix at the least-squares point) whenever
+``rdiss_scale`` and ``e`` are both sampled and the data's best-determined direction is a sum
+of the two rates, else the fit's coordinates; ``none`` and ``dissipation`` force one.
+
+Any cell scene runs, 1D or 2D: in 2D the measured quantity is the depth-averaged profile
+(rows ``r_over_d, sqrtT_over_dU, sigma``; point values with ``z_over_d`` are refused with
+exit 2), each log-density evaluation is one warm-started 2D Newton-Krylov solve and its
+gradient the implicit one at the 2D root.
 """
 
 from __future__ import annotations
@@ -67,29 +77,16 @@ def add_parser(subparsers) -> None:
                         "%(default)s)")
     s.add_argument("--target-accept", type=float, default=0.8, metavar="A",
                    help="step-size adaptation target (default %(default)s)")
+    s.add_argument("--reparam", default="auto", choices=("auto", "none", "dissipation"),
+                   help="sampling coordinates (the posterior is the same): auto (default) = "
+                        "dissipation when rdiss_scale and e are both sampled and the data fit "
+                        "it: u = ln(a R + b q) (total dissipation), v = ln(a R / (b q)) "
+                        "(gas over collisional), q = 1 - e; none = the fit's coordinates")
     s.add_argument("--predictive-draws", type=int, default=200, metavar="N",
                    help="draws solved for the predictive band (default %(default)s)")
     s.add_argument("--out", default=default_out("sample"), metavar="DIR",
                    help="output folder (default: %(default)s)")
     s.set_defaults(func=run_sample)
-
-
-def _load(source, overrides):
-    from ..scenes.spec import SceneError, load_scene
-
-    try:
-        scene = load_scene(source, overrides)
-    except SceneError as exc:
-        raise UserError(str(exc)) from None
-    if getattr(scene.geometry, "dimensions", 1) != 1:
-        raise UserError("geometry.dimensions=2: gasgrain sample does not support the 2D cell "
-                        "yet (it follows the one-cell restructuring); sample the 1D profile "
-                        "with the scene microgravity-cell-1d or --set geometry.dimensions=1")
-    from .. import enable_float64
-    from ..scenes.couette import model_from_scene, params_from_scene
-
-    enable_float64()
-    return scene, model_from_scene(scene), params_from_scene(scene)
 
 
 def _check_int(name, value, lo, hi):
@@ -98,13 +95,15 @@ def _check_int(name, value, lo, hi):
 
 
 def run_sample(args) -> int:
-    from inference.measured import read_profile_csv
+    from inference.measured import check_against_scene, read_profile_csv
     from inference.priors import priors_for
 
-    from .inference import check_names
+    from .inference import check_names, load_cell
 
-    scene, model, params = _load(args.scene, args.overrides)
+    scene, model, params = load_cell(args.scene, args.overrides)
     names = check_names(args.params, scene)
+    if args.reparam == "dissipation" and not {"rdiss_scale", "e"} <= set(names):
+        raise UserError("--reparam dissipation: needs both --param rdiss_scale and --param e")
     try:
         priors = priors_for(names, args.priors)
     except ValueError as exc:
@@ -113,10 +112,14 @@ def run_sample(args) -> int:
         data = read_profile_csv(args.measured)
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    lo, hi = scene.bump_planes
-    if data.r_over_d.min() < lo or data.r_over_d.max() > hi:
-        raise UserError(f"{args.measured}: column r_over_d must lie between the bump planes "
-                        f"[{lo:g}, {hi:g}] of scene {scene.name}")
+    try:
+        check_against_scene(data, scene, source=str(args.measured))
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    if data.z_over_d is not None:
+        raise UserError(f"{args.measured}: column z_over_d (point values in depth): gasgrain "
+                        "sample observes the depth-averaged profile; give rows r_over_d, "
+                        "sqrtT_over_dU, sigma only")
     if len(data) <= len(names):
         raise UserError(f"{args.measured}: {len(data)} rows cannot determine {len(names)} "
                         "parameters (need more rows than parameters)")
@@ -154,7 +157,10 @@ def run_sample(args) -> int:
         res = posterior.sample(model, params, data, names, priors=priors, chains=args.chains,
                                draws=args.draws, warmup=args.warmup, seed=args.seed,
                                max_doublings=args.max_tree_depth,
-                               target_accept=args.target_accept, fit=fit, progress=True)
+                               target_accept=args.target_accept, fit=fit, progress=True,
+                               reparam=args.reparam)
+    except ValueError as exc:  # --reparam dissipation where the data do not fit it
+        raise UserError(f"--reparam {args.reparam}: {exc}") from None
     except RuntimeError as exc:
         raise NotConvergedError(f"{scene.name}: {exc}; nothing written") from None
     band = posterior.predictive(res, model, params, data, n=args.predictive_draws,
@@ -165,7 +171,8 @@ def run_sample(args) -> int:
     doc.update(scene=scene.name, measured=str(args.measured), simulated_data=data.simulated,
                fit_converged=bool(fit.converged), fit_message=fit.message,
                sampler=f"blackjax {blackjax.__version__} NUTS (multinomial, windowed "
-                       "adaptation)", cells=model.grid.n, devices=nd,
+                       "adaptation)", cells=model.grid.n, cells_z=int(model.nz),
+               dimensions=int(model.dimensions), devices=nd,
                processes=jax.process_count(),
                predictive=dict(draws_solved=band["n_draws"], failed_solves=band["failed"]))
     if jax.process_index() != 0:  # multi-process: one writer

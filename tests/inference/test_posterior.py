@@ -8,8 +8,14 @@ Two problems, each compiled once per module:
 - the 1D dilute cell (16 cells, bump friction off, nu_mean = 0.05, St = 50, as test_fit),
   rdiss_scale alone: the posterior against quadrature of the likelihood on a grid and
   against the Gauss-Newton standard error of the fit.
+
+The dissipation coordinates of :mod:`inference.reparam` are checked three ways: their
+log-Jacobian against autodiff and finite differences, the posterior sampled in them against
+the exact one (the target must be unchanged), and their weights (a, b) against a model that
+depends on a R + b (1 - e) only.
 """
 
+import dataclasses
 import json
 
 import numpy as np
@@ -18,7 +24,7 @@ from scipy import stats
 
 from gasgrain.scenes.couette import model_from_scene, params_from_scene
 from gasgrain.scenes.spec import load_scene
-from inference import fit as fitmod, linear_gaussian as lg, measured, posterior
+from inference import fit as fitmod, linear_gaussian as lg, measured, posterior, reparam
 
 
 NAMES = ("rdiss_scale", "e")
@@ -39,7 +45,7 @@ def linear():
 
 
 def _run_linear(model, params, data, **kw):
-    kw = dict(dict(chains=2, draws=300, warmup=150, seed=0), **kw)
+    kw = dict(dict(chains=2, draws=300, warmup=150, seed=0, reparam="none"), **kw)
     return posterior.sample(model, params, data, NAMES, backend=lg.LINEAR_BACKEND, **kw)
 
 
@@ -131,6 +137,108 @@ def test_priors_parse_and_enter_the_log_density():
                 "rdiss_scale", "nope=normal(0, 1)"):
         with pytest.raises(ValueError):
             pr.parse_prior(bad)
+
+
+# ---------------------------------------------------------------- the dissipation coordinates
+
+RP = {k: reparam.Reparam("dissipation", 0, 1, np.log(0.3), np.log(2.0), k) for k in (1, 2)}
+
+
+@pytest.mark.parametrize("power", [1, 2])
+def test_dissipation_coordinates_log_jacobian_against_autodiff_and_differences(power):
+    import jax
+
+    rp = RP[power]
+    # (ln R, logit e, a third parameter left alone)
+    th = np.array([[0.1, 2.0, 0.5], [-4.0, 6.0, -1.0], [3.0, -1.2, 0.0], [-1.0, 0.3, 2.0]])
+    phi = np.asarray(rp.from_theta(th))
+    np.testing.assert_allclose(np.asarray(rp.to_theta(phi)), th, atol=1e-12)
+    np.testing.assert_array_equal(phi[:, 2], th[:, 2])
+    for p in phi:
+        J = np.asarray(jax.jacfwd(rp.to_theta)(p))
+        np.testing.assert_allclose(float(rp.log_det(p)), np.log(abs(np.linalg.det(J))),
+                                   rtol=1e-10, atol=1e-12)
+        h = 1e-6  # central differences of the map itself
+        Jfd = np.column_stack([(np.asarray(rp.to_theta(p + h * ei)) -
+                                np.asarray(rp.to_theta(p - h * ei))) / (2 * h)
+                               for ei in np.eye(3)])
+        np.testing.assert_allclose(J, Jfd, rtol=1e-6, atol=1e-8)
+        assert bool(rp.valid(p))
+    # (u, v) with no e in (0, 1): w = ln q >= 0 is outside, and nothing is NaN there
+    bad = np.array([3.0, 0.0, 0.0])
+    assert not bool(rp.valid(bad))
+    from inference.priors import priors_for
+
+    names3 = NAMES + ("mu_f",)
+    ld = posterior.LogDensity(None, names3, priors_for(names3), reparam=rp)
+    _, lp, ins = ld.log_prior_phi(bad)
+    assert np.isneginf(float(lp)) and not bool(ins)
+    g = jax.grad(lambda x: ld.log_prior_phi(x)[1])(phi[0])
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_dissipation_coordinates_leave_the_posterior_unchanged(linear, base_params):
+    """The exact Gaussian posterior of the linear model, sampled in (u, v): the draws, mapped
+    back, have its mean, sd and correlation (a wrong log-Jacobian would bend them)."""
+    data = lg.synthetic_data(linear, TRUTH, SIGMA, 1)
+    res = _run_linear(linear, base_params, data, chains=2, draws=400, warmup=200,
+                      reparam=RP[1])
+    assert res.reparam["kind"] == "dissipation" and res.phi is not None
+    mean, cov = lg.exact_posterior(linear, data)
+    sd = np.sqrt(np.diag(cov))
+    th = res.theta.reshape(-1, 2)
+    diag = res.diagnostics()
+    for k, n in enumerate(NAMES):
+        ess = diag[n]["ess_bulk"]
+        assert ess > 200 and diag[n]["rhat"] < 1.05
+        assert abs(th[:, k].mean() - mean[k]) < 4 * sd[k] / np.sqrt(ess)
+        assert abs(th[:, k].std() / sd[k] - 1) < 4 / np.sqrt(2 * ess)
+    assert abs(np.corrcoef(th.T)[0, 1] - cov[0, 1] / (sd[0] * sd[1])) < 0.1
+    cols, rows = res.draws_table()
+    assert cols[-2:] == ["phi_u_ln_total_dissipation", "phi_v_ln_gas_over_collisional"]
+    np.testing.assert_allclose(rows[:, 4:6], th, rtol=1e-12)  # theta columns: mapped back
+
+
+@dataclasses.dataclass(frozen=True)
+class _BandModel(lg.LinearGaussianModel):
+    """A check model that sees a R + b (1 - e) only: y = y0 + g (a R + b (1 - e))."""
+
+    ab: tuple = (1.0, 1.0)
+
+    def predict(self, params):
+        import jax.numpy as jnp
+        from inference.parameters import get_values
+
+        R, e = get_values(params, self.names)
+        return jnp.asarray(self.y0) + jnp.asarray(self.B)[:, 0] * (self.ab[0] * R +
+                                                                   self.ab[1] * (1 - e))
+
+
+def test_dissipation_weights_come_from_the_data_sensitivities(linear, base_params):
+    """On a model that depends on a R + b (1 - e) only, the leading Gauss-Newton direction
+    (the weights) is (a, b) itself; on the linear model, whose data do not see a sum of two
+    positive rates, ``auto`` falls back to the fit's coordinates and says why."""
+    ab = (0.7, 3.0)
+    band = _BandModel.make(NAMES, np.full(M, 0.1), B)
+    band = dataclasses.replace(band, ab=ab)
+    data = lg.synthetic_data(linear, TRUTH, SIGMA, 1)
+    fit = fitmod.fit_profile(band, base_params, data, NAMES, backend=lg.LINEAR_BACKEND,
+                             max_iter=3)
+    rp, note = reparam.choose("auto", band, base_params, data, NAMES, fit,
+                              backend=lg.LINEAR_BACKEND)
+    assert rp.kind == "dissipation" and rp.power == 1 and note == ""
+    assert np.exp(rp.ln_b - rp.ln_a) == pytest.approx(ab[1] / ab[0], rel=1e-8)
+    R, e = fit.values
+    assert np.exp(rp.ln_a) * R + np.exp(rp.ln_b) * (1 - e) == pytest.approx(1.0)
+    fit_lin = fitmod.fit_profile(linear, base_params, data, NAMES, backend=lg.LINEAR_BACKEND)
+    rp2, note2 = reparam.choose("auto", linear, base_params, data, NAMES, fit_lin,
+                                backend=lg.LINEAR_BACKEND)
+    assert rp2.kind == "none" and "not a sum of the two dissipation rates" in note2
+    with pytest.raises(ValueError, match="not a sum"):
+        reparam.choose("dissipation", linear, base_params, data, NAMES, fit_lin,
+                       backend=lg.LINEAR_BACKEND)
+    assert reparam.choose("auto", linear, base_params, data, ("rdiss_scale",), fit_lin,
+                          backend=lg.LINEAR_BACKEND)[0].kind == "none"
 
 
 # ------------------------------------------------------------------------------- the 1D cell
