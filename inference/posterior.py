@@ -575,7 +575,7 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
     if isinstance(reparam, Reparam):
         rp, rp_note = reparam, ""
     else:
-        rp, rp_note = choose_reparam(reparam, model, params, data, names, fit,
+        rp, rp_note = choose_reparam(reparam, model, params, data, names, fit, priors=pri,
                                      backend=backend, column=column)
     ld = LogDensity(model, names, pri, column, backend, rp)
     th_hat, cov = laplace_from_fit(fit, names)

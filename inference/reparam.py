@@ -74,23 +74,36 @@ and the map is refused. The scale is fixed by :math:`a\hat R + b\hat q = 1` (so
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 
-__all__ = ["Reparam", "IDENTITY", "REPARAMS", "dissipation", "dissipation_power", "choose"]
+__all__ = ["Reparam", "IDENTITY", "REPARAMS", "dissipation", "dissipation_power", "choose",
+           "make_dissipation"]
 
 REPARAMS = ("auto", "none", "dissipation")
+
+
+def _log_expm1(t):
+    r""":math:`\ln(e^t - 1)` for :math:`t > 0`, accurate for small and large t (finite, with a
+    finite gradient, for every input: ``t`` is clipped to a tiny positive value)."""
+    t = jnp.maximum(t, 1e-300)
+    big = t > 1.0
+    tb = jnp.where(big, t, 2.0)
+    ts = jnp.where(big, 0.5, t)
+    return jnp.where(big, tb + jnp.log1p(-jnp.exp(-tb)), jnp.log(jnp.expm1(ts)))
 
 
 @dataclasses.dataclass(frozen=True)
 class Reparam:
     r"""A bijection :math:`\phi \mapsto \vartheta` (hashable: part of the compiled program's
     key). ``kind="none"`` is the identity; ``"dissipation"`` replaces the coordinates
-    ``i_r`` (ln rdiss_scale) and ``i_e`` (logit e) by (u, v) of the module docstring, with
-    ``q = 1 - e**power``."""
+    ``i_r`` (ln rdiss_scale) and ``i_e`` (logit e) by (u, s) of the module docstring, with
+    ``q = 1 - e**power`` and the walls ``x_lo = ln(a R_lo)``, ``y_lo = ln(b q_lo)`` of the
+    prior's support (``-inf``: no wall)."""
 
     kind: str = "none"
     i_r: int = -1
@@ -98,12 +111,50 @@ class Reparam:
     ln_a: float = 0.0
     ln_b: float = 0.0
     power: int = 1
+    x_lo: float = -math.inf
+    y_lo: float = -math.inf
 
-    # --- the map and its Jacobian (jax; last axis = parameters)
+    # --- public: phi = (.., u, .., s, ..) <-> theta
     def to_theta(self, phi):
         phi = jnp.asarray(phi)
         if self.kind == "none":
             return phi
+        u, s = phi[..., self.i_r], phi[..., self.i_e]
+        return self._uv_to_theta(phi.at[..., self.i_e].set(self._v_of(u, s)))
+
+    def from_theta(self, theta):
+        theta = jnp.asarray(theta)
+        if self.kind == "none":
+            return theta
+        uv = self._theta_to_uv(theta)
+        u, v = uv[..., self.i_r], uv[..., self.i_e]
+        return uv.at[..., self.i_e].set(self._s_of(u, v))
+
+    def valid(self, phi):
+        r"""False where :math:`\phi` maps outside the walls or to no e in (0, 1)."""
+        phi = jnp.asarray(phi)
+        if self.kind == "none":
+            return jnp.ones(phi.shape[:-1], bool)
+        u, s = phi[..., self.i_r], phi[..., self.i_e]
+        uv = phi.at[..., self.i_e].set(self._v_of(u, s))
+        return (self._w(uv) < 0.0) & (u > self._u_min())
+
+    def log_det(self, phi):
+        r""":math:`\ln|\det\partial\vartheta/\partial\phi|` (module docstring)."""
+        phi = jnp.asarray(phi)
+        if self.kind == "none":
+            return jnp.zeros(phi.shape[:-1], phi.dtype)
+        u, s = phi[..., self.i_r], phi[..., self.i_e]
+        uv = phi.at[..., self.i_e].set(self._v_of(u, s))
+        q = -jnp.expm1(self._w_safe(self._w(uv)))  # 1 - q = e**power
+        if self.power == 1:
+            ld = -jnp.log(q)
+        else:
+            ld = jnp.log1p(jnp.sqrt(q)) - jnp.log(2.0) - jnp.log(q)
+        return ld + self._log_dv_ds(u, s)
+
+    # --- (u, v) <-> theta
+    def _uv_to_theta(self, phi):
         u, v = phi[..., self.i_r], phi[..., self.i_e]
         x = u - jax.nn.softplus(-v)
         w = self._w_safe(u - jax.nn.softplus(v) - self.ln_b)
@@ -114,10 +165,7 @@ class Reparam:
             logit_e = 0.5 * jnp.log(e2) - w + jnp.log1p(jnp.sqrt(e2))
         return phi.at[..., self.i_r].set(x - self.ln_a).at[..., self.i_e].set(logit_e)
 
-    def from_theta(self, theta):
-        theta = jnp.asarray(theta)
-        if self.kind == "none":
-            return theta
+    def _theta_to_uv(self, theta):
         lr, le = theta[..., self.i_r], theta[..., self.i_e]
         w = -jax.nn.softplus(le)  # ln(1 - e)
         if self.power == 2:
@@ -125,38 +173,61 @@ class Reparam:
         x, y = lr + self.ln_a, w + self.ln_b
         return theta.at[..., self.i_r].set(jnp.logaddexp(x, y)).at[..., self.i_e].set(x - y)
 
-    def valid(self, phi):
-        r"""False where :math:`\phi` maps to no e in (0, 1) (:math:`w \ge 0`)."""
-        phi = jnp.asarray(phi)
-        if self.kind == "none":
-            return jnp.ones(phi.shape[:-1], bool)
-        return self._w(phi) < 0.0
-
-    def log_det(self, phi):
-        r""":math:`\ln|\det\partial\vartheta/\partial\phi|` (module docstring)."""
-        phi = jnp.asarray(phi)
-        if self.kind == "none":
-            return jnp.zeros(phi.shape[:-1], phi.dtype)
-        q = -jnp.expm1(self._w_safe(self._w(phi)))  # 1 - q = e**power
-        if self.power == 1:
-            return -jnp.log(q)
-        e = jnp.sqrt(q)
-        return jnp.log1p(e) - jnp.log(2.0) - jnp.log(q)
-
-    def _w(self, phi):
-        return phi[..., self.i_r] - jax.nn.softplus(phi[..., self.i_e]) - self.ln_b
+    def _w(self, uv):
+        return uv[..., self.i_r] - jax.nn.softplus(uv[..., self.i_e]) - self.ln_b
 
     @staticmethod
     def _w_safe(w):
         # outside the support (w >= 0) the value is discarded; keep it (and its gradient) finite
         return jnp.minimum(w, -1e-12)
 
+    # --- (u, s) <-> (u, v): v between the walls v_lo(u) (R = R_lo) and v_hi(u) (q = q_lo)
+    def _u_min(self):
+        lo, hi = math.isfinite(self.x_lo), math.isfinite(self.y_lo)
+        if lo and hi:
+            return float(np.logaddexp(self.x_lo, self.y_lo))
+        return self.x_lo if lo else self.y_lo if hi else -math.inf
+
+    def _walls(self, u):
+        u = jnp.maximum(u, self._u_min() + 1e-9) if math.isfinite(self._u_min()) else u
+        v_lo = -_log_expm1(u - self.x_lo) if math.isfinite(self.x_lo) else None
+        v_hi = _log_expm1(u - self.y_lo) if math.isfinite(self.y_lo) else None
+        return v_lo, v_hi
+
+    def _v_of(self, u, s):
+        v_lo, v_hi = self._walls(u)
+        if v_lo is not None and v_hi is not None:
+            return v_lo + (v_hi - v_lo) * jax.nn.sigmoid(s)
+        if v_lo is not None:
+            return v_lo + jnp.exp(s)
+        if v_hi is not None:
+            return v_hi - jnp.exp(s)
+        return s
+
+    def _s_of(self, u, v):
+        v_lo, v_hi = self._walls(u)
+        if v_lo is not None and v_hi is not None:
+            return jnp.log(v - v_lo) - jnp.log(v_hi - v)  # logit of the position in between
+        if v_lo is not None:
+            return jnp.log(v - v_lo)
+        if v_hi is not None:
+            return jnp.log(v_hi - v)
+        return v
+
+    def _log_dv_ds(self, u, s):
+        v_lo, v_hi = self._walls(u)
+        if v_lo is not None and v_hi is not None:
+            return jnp.log(v_hi - v_lo) + jax.nn.log_sigmoid(s) + jax.nn.log_sigmoid(-s)
+        if v_lo is not None or v_hi is not None:
+            return s
+        return jnp.zeros_like(s)
+
     # --- bookkeeping
     def coordinate_names(self, names) -> list:
         out = list(names)
         if self.kind == "dissipation":
             out[self.i_r] = "u_ln_total_dissipation"
-            out[self.i_e] = "v_ln_gas_over_collisional"
+            out[self.i_e] = "s_gas_collisional_split"
         return out
 
     def to_dict(self, names=None) -> dict:
@@ -164,16 +235,44 @@ class Reparam:
             return dict(kind="none")
         q = "1 - e" if self.power == 1 else "1 - e^2"
         d = dict(kind=self.kind, a=float(np.exp(self.ln_a)), b=float(np.exp(self.ln_b)),
-                 q=q, description=f"u = ln(a rdiss_scale + b q), v = ln(a rdiss_scale) - "
-                                  f"ln(b q), q = {q}; (a, b): leading eigenvector of the "
-                                  "Gauss-Newton matrix in (rdiss_scale, q) at the "
-                                  "least-squares point")
+                 q=q, x_lo=_finite_or_none(self.x_lo), y_lo=_finite_or_none(self.y_lo),
+                 description=f"u = ln(a rdiss_scale + b q), v = ln(a rdiss_scale) - ln(b q), "
+                             f"q = {q}, s = logit of v between its walls at the prior's "
+                             "lower rdiss_scale and upper e; (a, b): leading eigenvector of "
+                             "the Gauss-Newton matrix in (rdiss_scale, q) at the "
+                             "least-squares point")
         if names is not None:
             d["coordinates"] = self.coordinate_names(names)
         return d
 
 
+def _finite_or_none(x):
+    return float(x) if math.isfinite(x) else None
+
+
 IDENTITY = Reparam()
+
+
+def make_dissipation(names, priors, a: float, b: float, power: int = 1) -> Reparam:
+    """The dissipation map with weights ``(a, b)`` and the walls of ``priors`` (the lower
+    support bound of ``rdiss_scale`` and the upper one of ``e``; none for an unbounded
+    prior)."""
+    from .priors import support
+
+    names = tuple(names)
+    i_r, i_e = names.index("rdiss_scale"), names.index("e")
+    r_lo = support(priors[i_r])[0]  # theta = ln R
+    e_hi = support(priors[i_e])[1]  # theta = logit e
+    ln_a, ln_b = float(np.log(a)), float(np.log(b))
+    x_lo = r_lo + ln_a if math.isfinite(r_lo) else -math.inf
+    if math.isfinite(e_hi):
+        w = -float(np.logaddexp(0.0, e_hi))  # ln(1 - e_hi)
+        if power == 2:
+            w += float(np.log1p(1.0 / (1.0 + np.exp(-e_hi))))
+        y_lo = w + ln_b
+    else:
+        y_lo = -math.inf
+    return Reparam("dissipation", i_r, i_e, ln_a, ln_b, int(power), float(x_lo), float(y_lo))
 
 
 def _gauss_newton_rq(model, params, data, names, fit, backend, column, power):
@@ -196,7 +295,7 @@ def _gauss_newton_rq(model, params, data, names, fit, backend, column, power):
     return Jrq.T @ Jrq
 
 
-def dissipation(model, params, data, names, fit, *, backend=None,
+def dissipation(model, params, data, names, fit, *, priors=(), backend=None,
                 column: str = "sqrtT_over_dU") -> Reparam:
     """The (u, v) map for ``names`` (which must hold ``rdiss_scale`` and ``e``), with (a, b)
     from the Gauss–Newton matrix at ``fit`` (module docstring). ``ValueError`` if the map does
@@ -220,7 +319,9 @@ def dissipation(model, params, data, names, fit, *, backend=None,
     a, b = abs(a), abs(b)
     R, q = float(fit.values[i_r]), 1.0 - float(fit.values[i_e]) ** power
     s = a * R + b * q
-    return Reparam("dissipation", i_r, i_e, float(np.log(a / s)), float(np.log(b / s)), power)
+    from .priors import priors_for
+
+    return make_dissipation(names, priors_for(names, priors), a / s, b / s, power)
 
 
 def dissipation_power(model) -> int:
@@ -231,7 +332,7 @@ def dissipation_power(model) -> int:
     return 2 if getattr(kt, "dissipation", "") == "lun" else 1
 
 
-def choose(kind: str, model, params, data, names, fit, *, backend=None,
+def choose(kind: str, model, params, data, names, fit, *, priors=(), backend=None,
            column: str = "sqrtT_over_dU") -> tuple[Reparam, str]:
     """``(reparam, note)`` for ``kind`` in :data:`REPARAMS`. ``"auto"``: the dissipation
     coordinates when both ``rdiss_scale`` and ``e`` are sampled and the map fits (else the
@@ -242,7 +343,7 @@ def choose(kind: str, model, params, data, names, fit, *, backend=None,
     if kind == "none" or (kind == "auto" and not {"rdiss_scale", "e"} <= set(names)):
         return IDENTITY, ""
     try:
-        return dissipation(model, params, data, names, fit, backend=backend,
+        return dissipation(model, params, data, names, fit, priors=priors, backend=backend,
                            column=column), ""
     except ValueError as exc:
         if kind == "dissipation":

@@ -141,14 +141,21 @@ def test_priors_parse_and_enter_the_log_density():
 
 # ---------------------------------------------------------------- the dissipation coordinates
 
+def _walled(power, names=NAMES):
+    """The dissipation map with the walls of the default (box) prior."""
+    from inference.priors import priors_for
+
+    return reparam.make_dissipation(names, priors_for(names), 0.3, 2.0, power)
+
+
 RP = {k: reparam.Reparam("dissipation", 0, 1, np.log(0.3), np.log(2.0), k) for k in (1, 2)}
 
 
-@pytest.mark.parametrize("power", [1, 2])
-def test_dissipation_coordinates_log_jacobian_against_autodiff_and_differences(power):
+@pytest.mark.parametrize("power, walls", [(1, False), (2, False), (1, True), (2, True)])
+def test_dissipation_coordinates_log_jacobian_against_autodiff_and_differences(power, walls):
     import jax
 
-    rp = RP[power]
+    rp = _walled(power, NAMES + ("mu_f",)) if walls else RP[power]
     # (ln R, logit e, a third parameter left alone)
     th = np.array([[0.1, 2.0, 0.5], [-4.0, 6.0, -1.0], [3.0, -1.2, 0.0], [-1.0, 0.3, 2.0]])
     phi = np.asarray(rp.from_theta(th))
@@ -164,8 +171,9 @@ def test_dissipation_coordinates_log_jacobian_against_autodiff_and_differences(p
                                for ei in np.eye(3)])
         np.testing.assert_allclose(J, Jfd, rtol=1e-6, atol=1e-8)
         assert bool(rp.valid(p))
-    # (u, v) with no e in (0, 1): w = ln q >= 0 is outside, and nothing is NaN there
-    bad = np.array([3.0, 0.0, 0.0])
+    # (u, v) with no e in (0, 1) (w = ln q >= 0), or below the walls (u < u_min): outside,
+    # and nothing is NaN there
+    bad = np.array([3.0, 0.0, 0.0]) if not walls else np.array([rp._u_min() - 0.1, 0.0, 0.0])
     assert not bool(rp.valid(bad))
     from inference.priors import priors_for
 
@@ -182,7 +190,7 @@ def test_dissipation_coordinates_leave_the_posterior_unchanged(linear, base_para
     back, have its mean, sd and correlation (a wrong log-Jacobian would bend them)."""
     data = lg.synthetic_data(linear, TRUTH, SIGMA, 1)
     res = _run_linear(linear, base_params, data, chains=2, draws=400, warmup=200,
-                      reparam=RP[1])
+                      reparam=_walled(1))
     assert res.reparam["kind"] == "dissipation" and res.phi is not None
     mean, cov = lg.exact_posterior(linear, data)
     sd = np.sqrt(np.diag(cov))
@@ -195,7 +203,7 @@ def test_dissipation_coordinates_leave_the_posterior_unchanged(linear, base_para
         assert abs(th[:, k].std() / sd[k] - 1) < 4 / np.sqrt(2 * ess)
     assert abs(np.corrcoef(th.T)[0, 1] - cov[0, 1] / (sd[0] * sd[1])) < 0.1
     cols, rows = res.draws_table()
-    assert cols[-2:] == ["phi_u_ln_total_dissipation", "phi_v_ln_gas_over_collisional"]
+    assert cols[-2:] == ["phi_u_ln_total_dissipation", "phi_s_gas_collisional_split"]
     np.testing.assert_allclose(rows[:, 4:6], th, rtol=1e-12)  # theta columns: mapped back
 
 
