@@ -3,7 +3,8 @@ r"""Sampling coordinates for the posterior: the (gas, collisional) dissipation s
 Why. At small solid fraction the steady granular temperature is set by the balance of shear
 work against dissipation, and two sinks act on the same fluctuation energy: the gas, the
 viscous dissipation :math:`\Phi_v = 3\rho_s\nu T R_{diss}/\tau_s` of Sangani, Mo, Tsao & Koch
-(1996, JFM 313, 309; the paper's Eqs. 7-8) scaled by ``rdiss_scale`` :math:`R`, and inelastic
+(1996, JFM 313, 309; Eqs. 7-8 of "Studies of gas-particle interactions in a microgravity flow
+cell", the project's P1) scaled by ``rdiss_scale`` :math:`R`, and inelastic
 collisions, :math:`\Gamma_c = (24/\sqrt\pi)(1-e)\rho_s\nu G T^{3/2}/d` (Jenkins & Richman
 1985, Phys. Fluids 28, 3485, the default closure) or :math:`(12/\sqrt\pi)(1-e^2)\rho_s\nu G
 T^{3/2}/d` (Lun, Savage, Jeffrey & Chepurniy 1984, JFM 140, 223, Eq. 4.21; the ``lun``
@@ -53,7 +54,28 @@ with :math:`\partial(x, y)/\partial(u, v) = \begin{pmatrix}1 & \sigma(-v)\\ 1 & 
 
 so :math:`\ln|\det\partial\vartheta/\partial(u, v)| = -\ln e` (k = 1) or
 :math:`\ln(1+e) - \ln 2 - 2\ln e` (k = 2).
-The sampler's target in :math:`\phi` (``u, v`` in place of ``ln R, logit e``; every other
+The walls. Along the ridge the data say nothing, so the posterior in v is set by the prior:
+for the default box prior it runs flat from the wall :math:`R = R_{lo}` to the wall
+:math:`e = e_{hi}` (:math:`q = q_{lo}`), where it drops to zero. A hard wall ends every HMC
+trajectory that reaches it (a divergence), so v is mapped once more, as Stan maps a bounded
+parameter (Stan Reference Manual, "Lower and upper bounded scalar"): at fixed u, with
+:math:`x_{lo} = \ln(aR_{lo})`, :math:`y_{lo} = \ln(bq_{lo})`,
+
+.. math::
+
+    v_{lo}(u) = -\ln(e^{u-x_{lo}} - 1), \qquad v_{hi}(u) = \ln(e^{u-y_{lo}} - 1),\qquad
+    v = v_{lo} + (v_{hi} - v_{lo})\,\sigma(s),
+
+(:math:`x(v_{lo}) = x_{lo}`, :math:`y(v_{hi}) = y_{lo}`), defined for
+:math:`u > \operatorname{logaddexp}(x_{lo}, y_{lo})`; with one wall only,
+:math:`v = v_{lo} + e^s` or :math:`v_{hi} - e^s`; with none, :math:`v = s`. The map
+:math:`(u, s) \to (u, v)` is triangular, so its log-Jacobian is
+:math:`\ln\partial v/\partial s = \ln(v_{hi} - v_{lo}) + \ln\sigma(s) + \ln\sigma(-s)` (or
+:math:`s`). A flat density in v becomes the smooth logistic density in s. The other bounds
+(:math:`R_{hi}`, :math:`e_{lo}`, :math:`q < 1`) lie across the band, not along it, and stay
+walls checked on :math:`\vartheta`.
+
+The sampler's target in :math:`\phi` (``u, s`` in place of ``ln R, logit e``; every other
 parameter unchanged) is :math:`\ln\pi_\phi(\phi) = \ln\pi_\vartheta(\vartheta(\phi)) +
 \ln|\det\partial\vartheta/\partial\phi|` (change of variables), so **the posterior is
 unchanged**; draws are mapped back and reported in the user's parameters. Points with
