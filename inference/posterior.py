@@ -592,13 +592,15 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
     th0 = centre + init_spread * rng.standard_normal((chains, len(names))) @ L.T
     th0 = np.clip(th0, supp[:, 0] + margin, supp[:, 1] - margin)
     # into the sampler's coordinates phi (the identity without a reparametrisation): the
-    # positions, and the metric by the Jacobian of theta -> phi at the optimum
-    to_phi = lambda t: np.asarray(rp.from_theta(jnp.asarray(t)))
-    centre_phi, th0 = to_phi(centre), to_phi(th0)
+    # metric by the Jacobian of theta -> phi at the optimum, then the map's own guess for the
+    # coordinates the data do not determine (Reparam.initial), and the positions around it
+    opt_phi = np.asarray(rp.from_theta(jnp.asarray(centre)))
     if rp.kind != "none":
         K = np.asarray(jax.jacfwd(rp.from_theta)(jnp.asarray(centre)))
-        M = K @ M @ K.T
+        centre_phi, M = rp.initial(opt_phi, K @ M @ K.T)
         inv_mass0 = M if dense else np.diag(M).copy()
+        L = np.linalg.cholesky(M + 1e-12 * np.eye(len(names)))
+        th0 = centre_phi + init_spread * rng.standard_normal((chains, len(names))) @ L.T
 
     devices = tuple(jax.devices())
     mesh, new_fn, anchor_fn, step_fn, finish_fn = _programs(
@@ -629,7 +631,7 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
     state, _ = anchor_fn(state, everyone, params_r, prob_r)
     lds = _gather(state.logdensity)
     if not np.all(np.isfinite(lds)):  # restart those chains at the optimum itself
-        th0[~np.isfinite(lds)] = centre_phi
+        th0[~np.isfinite(lds)] = opt_phi
         state, _ = anchor_fn(new_fn(shc(th0), *new_args[1:]), everyone, params_r, prob_r)
         lds = _gather(state.logdensity)
         if not np.all(np.isfinite(lds)):

@@ -244,6 +244,26 @@ class Reparam:
             return s
         return jnp.zeros_like(s)
 
+    # --- start of the chains
+    def initial(self, centre, M):
+        r"""``(centre, M)`` in :math:`\phi` for the chains' start and first metric, from the
+        optimum and the Laplace covariance carried over by the Jacobian: along the ridge the
+        data say nothing, so s starts in the middle between the walls (s = 0) with the
+        variance :math:`\pi^2/3` of the logistic density that a flat density in v becomes
+        (one wall: s = 0, variance 1), uncorrelated with the rest."""
+        centre, M = np.array(centre, dtype=float), np.array(M, dtype=float)
+        if self.kind == "none":
+            return centre, M
+        k = self.i_e
+        both = math.isfinite(self.x_lo) and math.isfinite(self.y_lo)
+        walls = math.isfinite(self.x_lo) or math.isfinite(self.y_lo)
+        if walls:
+            centre[k] = 0.0
+        M[k, :] = 0.0
+        M[:, k] = 0.0
+        M[k, k] = math.pi**2 / 3.0 if both else 1.0
+        return centre, M
+
     # --- bookkeeping
     def coordinate_names(self, names) -> list:
         out = list(names)
