@@ -45,6 +45,12 @@ divergence, so the trajectory stops there and the point is never accepted; every
 evaluation is counted (``failed_solves``), as are proposals outside the prior's support
 (``outside_support``, which need no solve).
 
+Dimensions. The same code serves the 1D and the 2D cell (``backend`` default
+:data:`inference.forward.COUETTE`): in 2D the observed profile is the depth average
+(:func:`gasgrain.scenes.couette.profile`), each evaluation is one warm-started 2D Newton-Krylov
+solve from the chain's own last converged state, and its gradient the implicit one at the 2D
+root; the predictive band is solved by the compiled solver the fit already built.
+
 Chains. Chains are split over ``jax.devices()`` with ``shard_map`` along one mesh axis (as the
 sweeps of :mod:`inference.sharding`), including across processes started with
 ``jax.distributed.initialize``; within a device they run one after the other (``lax.map``),

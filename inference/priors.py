@@ -47,8 +47,10 @@ DEFAULT_BOUNDS = {
     "rdiss_scale": (1e-2, 1e2),  # R_diss within a factor 100 of Sangani et al. (1996)
     "stokes": (1.0, 1e5),  # St >~ 1, the range of Sangani et al. (1996)
     "e": (0.2, 0.999), "e_w": (0.2, 0.999),  # measured restitutions of real spheres
-    "mu_f": (0.0, 1.0), "mu_w": (0.0, 1.0),
-    "beta0": (-1.0, 1.0), "beta0_w": (-1.0, 1.0),
+    "e_sw": (0.2, 0.999),  # the flat side walls of the 2D cell, likewise
+    "mu_f": (0.0, 1.0), "mu_w": (0.0, 1.0), "mu_sw": (0.0, 1.0),
+    "beta0": (-1.0, 1.0), "beta0_w": (-1.0, 1.0), "beta0_sw": (-1.0, 1.0),
+    "side_speed": (-10.0, 10.0),
     "nu_mean": (0.005, 0.55),
     "inner_speed": (-10.0, 10.0), "outer_speed": (-10.0, 10.0),
     "log_eps_m": (-10.0, 0.0),

@@ -56,9 +56,10 @@ def add_parser(subparsers) -> None:
     s.add_argument("measured", metavar="MEASURED.csv", help="the measured profile (CSV)")
     s.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one scene value, e.g. --set geometry.cells=32 (repeatable)")
+    from .inference import _param_help
+
     s.add_argument("--param", dest="params", action="append", default=[], metavar="NAME",
-                   help="a sampled parameter: rdiss_scale, k1 (or k1_0..k1_3), e, e_w, mu_f, "
-                        "mu_w, beta0_w, nu_mean, stokes, log_eps_m (repeatable)")
+                   help=_param_help().replace("a parameter", "a sampled parameter"))
     s.add_argument("--prior", dest="priors", action="append", default=[],
                    metavar="NAME=DIST(a,b)",
                    help="prior of one parameter: lognormal(m,s) (ln v ~ N(m,s^2)), normal(m,s), "
@@ -80,8 +81,9 @@ def add_parser(subparsers) -> None:
     s.add_argument("--reparam", default="auto", choices=("auto", "none", "dissipation"),
                    help="sampling coordinates (the posterior is the same): auto (default) = "
                         "dissipation when rdiss_scale and e are both sampled and the data fit "
-                        "it: u = ln(a R + b q) (total dissipation), v = ln(a R / (b q)) "
-                        "(gas over collisional), q = 1 - e; none = the fit's coordinates")
+                        "it: u = ln(a R + b q) (total dissipation) and s, the position of "
+                        "ln(a R / (b q)) (gas over collisional) between the prior's walls, "
+                        "q = 1 - e; none = the fit's coordinates")
     s.add_argument("--predictive-draws", type=int, default=200, metavar="N",
                    help="draws solved for the predictive band (default %(default)s)")
     s.add_argument("--out", default=default_out("sample"), metavar="DIR",

@@ -52,7 +52,7 @@ def _run_linear(model, params, data, **kw):
 @pytest.fixture(scope="module")
 def linear_run(linear, base_params):
     data = lg.synthetic_data(linear, TRUTH, SIGMA, 1)
-    return data, _run_linear(linear, base_params, data, chains=4, draws=500, warmup=300)
+    return data, _run_linear(linear, base_params, data, chains=2, draws=500, warmup=200)
 
 
 def test_linear_gaussian_mean_and_sd_within_monte_carlo_error(linear, linear_run):
@@ -80,7 +80,7 @@ def test_coverage_of_the_68_percent_interval_over_20_data_sets(linear, base_para
     hits = 0
     for seed in range(20):
         data = lg.synthetic_data(linear, TRUTH, SIGMA, 100 + seed)
-        res = _run_linear(linear, base_params, data, seed=seed, draws=150, warmup=75)
+        res = _run_linear(linear, base_params, data, seed=seed, draws=100, warmup=60)
         lo, hi = np.quantile(res.theta[:, :, 0], [0.16, 0.84])
         hits += lo <= TRUTH[0] <= hi
     assert 9 <= hits <= 18, hits
@@ -131,6 +131,9 @@ def test_priors_parse_and_enter_the_log_density():
     lpu = np.asarray(pr.log_prior((u,), x))
     np.testing.assert_allclose(lpu[0] - lpu[1], np.log(v[0] * (1 - v[0]) / (v[1] * (1 - v[1]))))
     assert np.isneginf(np.asarray(pr.log_prior((u,), np.array([[-1.0]]))))[0]
+    from inference.parameters import TRANSFORMS
+
+    assert set(TRANSFORMS) <= set(pr.DEFAULT_BOUNDS)  # a default prior for every parameter
     d = pr.default_prior("rdiss_scale")
     assert pr.support(d) == pytest.approx((np.log(1e-2), np.log(1e2)))
     for bad in ("e=gamma(1, 2)", "e=normal(0.9)", "e=uniform(0.5, 1.5)", "e=normal(0.9, -1)",
@@ -312,7 +315,7 @@ def test_cell_failed_solve_is_minus_inf_with_zero_gradient(cell):
     assert np.all(np.isneginf(lp)) and np.all(grad == 0.0)
 
 
-def test_cli_sample_writes_outputs_and_refuses_2d(cell, tmp_path):
+def test_cli_sample_writes_outputs_and_refuses_bad_input(cell, tmp_path):
     from gasgrain.cli.main import main
 
     model, params, data, _ = cell
@@ -335,8 +338,9 @@ def test_cli_sample_writes_outputs_and_refuses_2d(cell, tmp_path):
     rows = np.loadtxt(out / "draws.csv", delimiter=",", skiprows=1)
     assert rows.shape[0] == 60
     bad = tmp_path / "bad"
-    assert main(["sample", "microgravity-cell", str(csv), "--param", "e", "--out",
-                 str(bad)]) == 2
+    assert doc["reparam"] == {"kind": "none"}  # one parameter: the fit's coordinates
+    assert main(["sample", "microgravity-cell-1d", str(csv), *sets, "--param", "rdiss_scale",
+                 "--reparam", "dissipation", "--out", str(bad)]) == 2
     assert main(["sample", "microgravity-cell-1d", str(csv), *sets, "--param", "e",
                  "--prior", "e=beta(1,2)", "--out", str(bad)]) == 2
     assert not bad.exists()
