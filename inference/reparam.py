@@ -135,6 +135,7 @@ class Reparam:
     power: int = 1
     x_lo: float = -math.inf
     y_lo: float = -math.inf
+    u_sd: float = math.nan  # Laplace sd of u (Gauss-Newton), for the first metric
 
     # --- public: phi = (.., u, .., s, ..) <-> theta
     def to_theta(self, phi):
@@ -250,7 +251,9 @@ class Reparam:
         optimum and the Laplace covariance carried over by the Jacobian: along the ridge the
         data say nothing, so s starts in the middle between the walls (s = 0) with the
         variance :math:`\pi^2/3` of the logistic density that a flat density in v becomes
-        (one wall: s = 0, variance 1), uncorrelated with the rest."""
+        (one wall: s = 0, variance 1), uncorrelated with the rest; u gets its Gauss-Newton
+        variance ``u_sd**2`` where known (the carried-over Laplace covariance of a
+        near-singular fit is capped at the prior's width and would overstate it)."""
         centre, M = np.array(centre, dtype=float), np.array(M, dtype=float)
         if self.kind == "none":
             return centre, M
@@ -262,6 +265,11 @@ class Reparam:
         M[k, :] = 0.0
         M[:, k] = 0.0
         M[k, k] = math.pi**2 / 3.0 if both else 1.0
+        if math.isfinite(self.u_sd) and self.u_sd > 0:
+            j = self.i_r
+            M[j, :] = 0.0
+            M[:, j] = 0.0
+            M[j, j] = self.u_sd**2
         return centre, M
 
     # --- bookkeeping
@@ -295,7 +303,8 @@ def _finite_or_none(x):
 IDENTITY = Reparam()
 
 
-def make_dissipation(names, priors, a: float, b: float, power: int = 1) -> Reparam:
+def make_dissipation(names, priors, a: float, b: float, power: int = 1,
+                     u_sd: float = math.nan) -> Reparam:
     """The dissipation map with weights ``(a, b)`` and the walls of ``priors`` (the lower
     support bound of ``rdiss_scale`` and the upper one of ``e``; none for an unbounded
     prior)."""
@@ -314,7 +323,8 @@ def make_dissipation(names, priors, a: float, b: float, power: int = 1) -> Repar
         y_lo = w + ln_b
     else:
         y_lo = -math.inf
-    return Reparam("dissipation", i_r, i_e, ln_a, ln_b, int(power), float(x_lo), float(y_lo))
+    return Reparam("dissipation", i_r, i_e, ln_a, ln_b, int(power), float(x_lo), float(y_lo),
+                   float(u_sd))
 
 
 def _gauss_newton_rq(model, params, data, names, fit, backend, column, power):
@@ -361,9 +371,12 @@ def dissipation(model, params, data, names, fit, *, priors=(), backend=None,
     a, b = abs(a), abs(b)
     R, q = float(fit.values[i_r]), 1.0 - float(fit.values[i_e]) ** power
     s = a * R + b * q
+    # u = ln(aR + bq) - ln s with aR + bq = s at the fit: sd(u) = sd(aR + bq)/s, and the
+    # information on aR + bq along the unit vector (a, b) is lam (the leading eigenvalue)
+    u_sd = 1.0 / (np.sqrt(lam[-1]) * s) if lam[-1] > 0 else math.nan
     from .priors import priors_for
 
-    return make_dissipation(names, priors_for(names, priors), a / s, b / s, power)
+    return make_dissipation(names, priors_for(names, priors), a / s, b / s, power, u_sd)
 
 
 def dissipation_power(model) -> int:

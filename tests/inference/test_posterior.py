@@ -241,6 +241,10 @@ def test_dissipation_weights_come_from_the_data_sensitivities(linear, base_param
     assert np.exp(rp.ln_b - rp.ln_a) == pytest.approx(ab[1] / ab[0], rel=1e-8)
     R, e = fit.values
     assert np.exp(rp.ln_a) * R + np.exp(rp.ln_b) * (1 - e) == pytest.approx(1.0)
+    # the Laplace sd of u: sd of a R + b q from the Gauss-Newton matrix (g = B[:, 0] here)
+    g = B[:, 0] / SIGMA
+    sd_c = 1.0 / np.sqrt(g @ g)  # sd of c = ab[0] R + ab[1] q; u = ln c + const
+    assert rp.u_sd == pytest.approx(sd_c / (ab[0] * R + ab[1] * (1 - e)), rel=1e-6)
     fit_lin = fitmod.fit_profile(linear, base_params, data, NAMES, backend=lg.LINEAR_BACKEND)
     rp2, note2 = reparam.choose("auto", linear, base_params, data, NAMES, fit_lin,
                                 backend=lg.LINEAR_BACKEND)
