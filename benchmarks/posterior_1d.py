@@ -200,7 +200,8 @@ def main(argv=None):
     from inference.posterior_plots import corner_plot
 
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    corner_plot(runs[("two", "nuts_uv")], str(Path(args.out).with_name("posterior_1d_ridge.png")),
+    fig = Path(args.out).with_name(Path(args.out).stem + "_ridge.png")
+    corner_plot(runs[("two", "nuts_uv")], str(fig),
                 title=f"{sc.name}, {args.cells} cells: NUTS in (u, s) on the (rdiss_scale, e) "
                       "ridge")
     out["load_avg_end"] = [round(x, 2) for x in __import__("os").getloadavg()]
@@ -416,7 +417,7 @@ def _markdown(o):
         f"**{ratio(r['rwm_theta']):.1f}x** (target >= 10x: "
         f"{ok(ratio(r['rwm_theta']) >= 10)}); NUTS (u, s) / RWM (u, s): "
         f"**{ratio(r['rwm_uv']):.1f}x** (the same coordinates for both: the fair comparison "
-        "of the samplers"); see the notes on r-hat before reading a ratio.",
+        "of the samplers); see the notes on r-hat before reading a ratio.",
         f"- per-parameter bulk ESS and r-hat: "
         + "; ".join(f"{a} {c}: ESS {', '.join(f'{k} {v:.0f}' for k, v in d['ess_each'].items())}"
                     f", r-hat {', '.join(f'{k} {v:.3f}' for k, v in d['rhat_each'].items())}"
