@@ -286,6 +286,7 @@ class Reparam:
         q = "1 - e" if self.power == 1 else "1 - e^2"
         d = dict(kind=self.kind, a=float(np.exp(self.ln_a)), b=float(np.exp(self.ln_b)),
                  q=q, x_lo=_finite_or_none(self.x_lo), y_lo=_finite_or_none(self.y_lo),
+                 u_sd=_finite_or_none(self.u_sd),
                  description=f"u = ln(a rdiss_scale + b q), v = ln(a rdiss_scale) - ln(b q), "
                              f"q = {q}, s = logit of v between its walls at the prior's "
                              "lower rdiss_scale and upper e; (a, b): leading eigenvector of "
