@@ -368,16 +368,17 @@ def report(res) -> str:
         f = fits.get((r["dtype"], r["n"]), {})
         fit_err = abs(f["rdiss"] - 1.0) if "rdiss" in f else None
         table.append((
-            f"{r['n']}²", r["dtype"], fmt(r["compile"], ".1f"), fmt(r["solve"], ".3f"),
+            f"{r['n']}²", r["dtype"], fmt(r["compile"], ".1f"), fmt(r.get("compile_aot"), ".1f"),
+            fmt(r["solve"], ".3f"),
             f"{r['newton']} + " + "/".join(str(k) for _, k in r["runs_1d"]), r["gmres"], fmt(r["fnorm"], ".1e"),
             fmt(r["err_profile"], ".2e"), fmt(r["err_torque"], ".2e"),
             fmt(f.get("rdiss"), ".6f"), fmt(fit_err, ".2e"),
             fmt(f.get("fit_time"), ".1f") + (f" ({f['fit_iterations']} it)" if f.get(
                 "fit_iterations") is not None else ""), fmt(f.get("fit_compile"), ".1f")))
     lines += markdown_table(
-        ["grid", "dtype", "compile s", "solve s", "Newton 2D + 1D", "GMRES", "final |F|",
-         "err profile", "err torque", "fitted rdiss_scale", "fit bias", "fit s",
-         "fit compile s"], table, "ll" + "r" * 11)
+        ["grid", "dtype", "compile s", "compile AOT s", "solve s", "Newton 2D + 1D", "GMRES",
+         "final |F|", "err profile", "err torque", "fitted rdiss_scale", "fit bias", "fit s",
+         "fit compile s"], table, "ll" + "r" * 12)
     bad = [f for f in res["fits64"] + res["fits32"] if "fit_error" in f]
     if bad:
         lines += ["", "Fits that did not run: " + "; ".join(
@@ -387,7 +388,11 @@ def report(res) -> str:
                   "finished rows are shown."]
     lines += [
         "", "Columns: *compile* = first solve of the structure minus the best solve (tracing "
-        "and XLA compilation of the 1D-guess and 2D solvers, cold: no persistent cache); "
+        "and XLA compilation of the 1D-guess and 2D solvers, cold: no persistent cache; under "
+        "load this difference is noisy); *compile AOT* = the same executables compiled ahead "
+        "of time (`couette.solve._precompile`: `lower().compile()` of the 2D and 1D solvers, "
+        "the guesses and the 1D-to-2D extension) in a separate process after the run "
+        "(`--aot-compile`; float64 only); "
         "*solve* = best of the timed solves (1D guess included); *Newton 2D + 1D* = Newton "
         "steps of the 2D solve + of the 1D runs of its guess (`solve_couette` tries a bold "
         "pseudo time step first, PTC_DT0_FAST = 1, and, if that fails, the cautious PTC_DT0 = "
@@ -464,7 +469,8 @@ def figure(res, png):
     w = 0.2
     for k, (label, rows, _, col) in enumerate(series):
         by = {r["n"]: r for r in rows}
-        comp = [by[n]["compile"] if n in by else np.nan for n in grids]
+        comp = [by[n].get("compile_aot", by[n]["compile"]) if n in by else np.nan
+                for n in grids]
         solve = [by[n]["solve"] if n in by else np.nan for n in grids]
         off = -1.5 * w if k == 0 else 0.5 * w
         a_bar.bar(x + off, comp, w, color=col, alpha=0.45, hatch="//",
@@ -502,11 +508,16 @@ def main(argv=None):
     ap.add_argument("--out-dir", type=Path, default=RESULTS_DIR)
     ap.add_argument("--from-json", type=Path, default=None,
                     help="rewrite the .md and .png from a results .json (no solves)")
+    ap.add_argument("--aot-compile", type=Path, default=None, metavar="JSON",
+                    help="time the ahead-of-time compile of each float64 grid of a results "
+                    ".json in this (fresh) process, add it, rewrite .md/.png/.json")
     ap.add_argument("--_f32-worker", nargs=2, help=argparse.SUPPRESS)
     raw = list(sys.argv[1:] if argv is None else argv)
     a = ap.parse_args(raw)
     if a._f32_worker:
         return f32_worker(*a._f32_worker)
+    if a.aot_compile:
+        return aot_compile(a.aot_compile, a.out_dir)
     if a.from_json:
         res = json.loads(a.from_json.read_text())
         res["ref"] = {k: (np.asarray(v) if k in ("common", "profile") else v)
@@ -576,6 +587,30 @@ def main(argv=None):
         rows32, fits32 = r32["rows"], r32["fits"]
         add_errors(rows32, ref)
     res = finish(rows32, fits32, rc32)
+    return res
+
+
+def aot_compile(path, out_dir):
+    """Ahead-of-time compile time of every float64 grid of a results file (cold: each grid
+    is a new model structure, and no persistent cache is on)."""
+    res = json.loads(Path(path).read_text())
+    progress(f"AOT compile pass, load {tuple(round(x, 2) for x in os.getloadavg())}")
+    for row in res["rows64"]:
+        model, params = build(row["n"])
+        t0 = time.perf_counter()
+        couette_solve._precompile(model, params)
+        row["compile_aot"] = time.perf_counter() - t0
+        progress(f"AOT compile float64 {row['n']:4d}^2: {row['compile_aot']:.1f} s")
+    res["aot_load_end"] = tuple(round(x, 2) for x in os.getloadavg())
+    res.setdefault("notes", []).append(
+        f"- The *compile AOT* column was measured by a second process right after the run "
+        f"(load average at its end {res['aot_load_end']}).")
+    write_text_atomic(out_dir / "couette_2d_work_precision.json",
+                      json.dumps(res, indent=1, default=float))
+    res["ref"] = {k: (np.asarray(v) if k in ("common", "profile") else v)
+                  for k, v in res["ref"].items()}
+    write_text_atomic(out_dir / "couette_2d_work_precision.md", report(res))
+    figure(res, out_dir / "couette_2d_work_precision.png")
     return res
 
 
