@@ -590,9 +590,10 @@ def main(argv=None):
     return res
 
 
-def aot_compile(path, out_dir):
+def aot_compile(path, out_dir, retime_max=48):
     """Ahead-of-time compile time of every float64 grid of a results file (cold: each grid
-    is a new model structure, and no persistent cache is on)."""
+    is a new model structure, and no persistent cache is on); grids up to ``retime_max``
+    are also timed again (best of 3), and their solve time becomes the best of both passes."""
     res = json.loads(Path(path).read_text())
     progress(f"AOT compile pass, load {tuple(round(x, 2) for x in os.getloadavg())}")
     for row in res["rows64"]:
@@ -600,11 +601,26 @@ def aot_compile(path, out_dir):
         t0 = time.perf_counter()
         couette_solve._precompile(model, params)
         row["compile_aot"] = time.perf_counter() - t0
-        progress(f"AOT compile float64 {row['n']:4d}^2: {row['compile_aot']:.1f} s")
+        msg = ""
+        if row["n"] <= retime_max:  # cheap grids: more timed solves, best of both passes
+            t = best_of(lambda: couette.solve_couette(model, params), 3, 20.0)
+            row["solve_pass1"], row["solve_pass2"] = row["solve"], t.best
+            row["solve"] = min(row["solve"], t.best)
+            msg = f"; solve {t.best:.3f} s (first pass {row['solve_pass1']:.3f} s)"
+        # what the 1D runs of the default guess cost (the bold one fails on this cell)
+        _, run1, guess1 = couette_solve._compiled(model.radial())
+        Y0, z0 = guess1(params)
+        for dt, _steps in row["runs_1d"]:
+            t = best_of(lambda: run1(params, Y0, z0, jnp.asarray(dt)), 3, 5.0)
+            row.setdefault("t_runs_1d", []).append(t.best)
+        msg += ", 1D guess runs " + " + ".join(f"{x:.3f}" for x in row["t_runs_1d"]) + " s"
+        progress(f"AOT compile float64 {row['n']:4d}^2: {row['compile_aot']:.1f} s{msg}")
     res["aot_load_end"] = tuple(round(x, 2) for x in os.getloadavg())
     res.setdefault("notes", []).append(
         f"- The *compile AOT* column was measured by a second process right after the run "
-        f"(load average at its end {res['aot_load_end']}).")
+        f"(load average at its end {res['aot_load_end']}); that process also timed the "
+        f"float64 solves up to {retime_max}² again (3 calls): their *solve* is the best of "
+        "both passes.")
     write_text_atomic(out_dir / "couette_2d_work_precision.json",
                       json.dumps(res, indent=1, default=float))
     res["ref"] = {k: (np.asarray(v) if k in ("common", "profile") else v)
