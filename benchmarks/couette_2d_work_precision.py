@@ -511,13 +511,15 @@ def main(argv=None):
     ap.add_argument("--aot-compile", type=Path, default=None, metavar="JSON",
                     help="time the ahead-of-time compile of each float64 grid of a results "
                     ".json in this (fresh) process, add it, rewrite .md/.png/.json")
+    ap.add_argument("--aot-grids", type=int, nargs="*", default=None,
+                    help="with --aot-compile: only these grids")
     ap.add_argument("--_f32-worker", nargs=2, help=argparse.SUPPRESS)
     raw = list(sys.argv[1:] if argv is None else argv)
     a = ap.parse_args(raw)
     if a._f32_worker:
         return f32_worker(*a._f32_worker)
     if a.aot_compile:
-        return aot_compile(a.aot_compile, a.out_dir)
+        return aot_compile(a.aot_compile, a.out_dir, grids=a.aot_grids)
     if a.from_json:
         res = json.loads(a.from_json.read_text())
         res["ref"] = {k: (np.asarray(v) if k in ("common", "profile") else v)
@@ -590,13 +592,15 @@ def main(argv=None):
     return res
 
 
-def aot_compile(path, out_dir, retime_max=48):
+def aot_compile(path, out_dir, retime_max=48, grids=None):
     """Ahead-of-time compile time of every float64 grid of a results file (cold: each grid
     is a new model structure, and no persistent cache is on); grids up to ``retime_max``
     are also timed again (best of 3), and their solve time becomes the best of both passes."""
     res = json.loads(Path(path).read_text())
     progress(f"AOT compile pass, load {tuple(round(x, 2) for x in os.getloadavg())}")
     for row in res["rows64"]:
+        if grids and row["n"] not in grids:
+            continue
         model, params = build(row["n"])
         t0 = time.perf_counter()
         couette_solve._precompile(model, params)
