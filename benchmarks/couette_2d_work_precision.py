@@ -511,6 +511,8 @@ def main(argv=None):
     ap.add_argument("--aot-compile", type=Path, default=None, metavar="JSON",
                     help="time the ahead-of-time compile of each float64 grid of a results "
                     ".json in this (fresh) process, add it, rewrite .md/.png/.json")
+    ap.add_argument("--retime-max", type=int, default=48,
+                    help="with --aot-compile: retime the solves of grids up to this size")
     ap.add_argument("--aot-grids", type=int, nargs="*", default=None,
                     help="with --aot-compile: only these grids")
     ap.add_argument("--_f32-worker", nargs=2, help=argparse.SUPPRESS)
@@ -519,7 +521,8 @@ def main(argv=None):
     if a._f32_worker:
         return f32_worker(*a._f32_worker)
     if a.aot_compile:
-        return aot_compile(a.aot_compile, a.out_dir, grids=a.aot_grids)
+        return aot_compile(a.aot_compile, a.out_dir, retime_max=a.retime_max,
+                           grids=a.aot_grids)
     if a.from_json:
         res = json.loads(a.from_json.read_text())
         res["ref"] = {k: (np.asarray(v) if k in ("common", "profile") else v)
@@ -614,17 +617,18 @@ def aot_compile(path, out_dir, retime_max=48, grids=None):
         # what the 1D runs of the default guess cost (the bold one fails on this cell)
         _, run1, guess1 = couette_solve._compiled(model.radial())
         Y0, z0 = guess1(params)
+        row["t_runs_1d"] = []
         for dt, _steps in row["runs_1d"]:
             t = best_of(lambda: run1(params, Y0, z0, jnp.asarray(dt)), 3, 5.0)
-            row.setdefault("t_runs_1d", []).append(t.best)
+            row["t_runs_1d"].append(t.best)
         msg += ", 1D guess runs " + " + ".join(f"{x:.3f}" for x in row["t_runs_1d"]) + " s"
         progress(f"AOT compile float64 {row['n']:4d}^2: {row['compile_aot']:.1f} s{msg}")
     res["aot_load_end"] = tuple(round(x, 2) for x in os.getloadavg())
     res.setdefault("notes", []).append(
         f"- The *compile AOT* column was measured by a second process right after the run "
         f"(load average at its end {res['aot_load_end']}); that process also timed the "
-        f"float64 solves up to {retime_max}² again (3 calls): their *solve* is the best of "
-        "both passes.")
+        f"float64 solves up to {retime_max}² again (up to 3 calls, 20 s budget): their "
+        "*solve* is the best of both passes.")
     write_text_atomic(out_dir / "couette_2d_work_precision.json",
                       json.dumps(res, indent=1, default=float))
     res["ref"] = {k: (np.asarray(v) if k in ("common", "profile") else v)
