@@ -446,7 +446,8 @@ def figure(res, png):
             for ti, ei, ni in pts:
                 ax.annotate(f"{ni}²", (ti, ei), textcoords="offset points", xytext=(4, 4),
                             fontsize=7)
-            ax.loglog([r["compile"] + r["solve"] for r in rows], e, style[0] + ":",
+            ax.loglog([r.get("compile_aot", r["compile"]) + r["solve"] for r in rows], e,
+                      style[0] + ":",
                       color=col, mfc="none", alpha=0.6,
                       label=f"{label}: first run (compile + solve)")
         pts = [(fits[(label, r["n"])]["fit_time"], max(abs(fits[(label, r["n"])]["rdiss"] - 1),
