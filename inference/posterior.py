@@ -73,6 +73,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from gasgrain.progress import progress_bar
+from gasgrain.scenes import couette
 
 from . import forward
 from .measured import MeasuredProfile, interpolation_matrix
@@ -772,7 +773,7 @@ def _profiles_2d(ld: LogDensity, th, params, Y0, z0):
     ys, oks = [], []
     for t in th:
         p = ld.params_at(params, jnp.asarray(t))
-        sol = ld.backend.solve(ld.model, p, jnp.asarray(Y0), jnp.asarray(z0))
+        sol = couette.solve_couette(ld.model, p, jnp.asarray(Y0), jnp.asarray(z0))
         y = np.asarray(_observed(ld)(p, sol.Y, sol.z))
         oks.append(bool(forward._successful(sol)) and bool(np.all(np.isfinite(y))))
         ys.append(y)
