@@ -91,6 +91,34 @@ def _within(mean, sd, ref_mean, ref_sd):
                 np.all(np.abs(sd / np.asarray(ref_sd) - 1) <= 0.1))
 
 
+def smc_solves_to_accuracy(model, params, data, names, fit, lo, hi, ref_mean, ref_sd,
+                           max_iter):
+    """Iterative SMC (64 members) on the log density of ``names`` warm from ``fit``, stopped
+    three iterations after it is within 10 % of the reference; returns the forward solves of
+    the first iteration from which every later one is within 10 % (None if never) and the
+    iteration records."""
+
+    def logpost(x):
+        v, _, okk = posterior.log_density_at(model, params, data, names, x, (fit.Y, fit.z),
+                                             chains=2)
+        return v, okk
+
+    hist = []
+
+    def stop(rec):
+        hist.append(rec)
+        good = [h for h in hist if h["mean"] is not None and
+                _within(h["mean"], h["sd"], ref_mean, ref_sd)]
+        return len(good) >= 3
+
+    recs = smc(logpost, lo, hi, n=64, seed=0, max_iter=max_iter, callback=stop)
+    for i, h in enumerate(recs):
+        if all(r["mean"] is not None and _within(r["mean"], r["sd"], ref_mean, ref_sd)
+               for r in recs[i:]):
+            return h["solves"], recs
+    return None, recs
+
+
 def solves_to_accuracy_nuts(res, ref_mean, ref_sd, warm_solves):
     """Forward solves (warm-up included) after which the running mean and sd of theta (every
     parameter) stay within 10 % of the reference."""
@@ -167,28 +195,8 @@ def main(argv=None):
         n_nuts = solves_to_accuracy_nuts(nuts, ref_mean, ref_sd, warm_solves)
         lo, hi = support(priors_for(one)[0])
 
-        def logpost(x):
-            v, _, okk = posterior.log_density_at(model, params, data, one, x, (fit1.Y, fit1.z),
-                                                 chains=2)
-            return v, okk
-
-        hist = []
-
-        def stop(rec):
-            hist.append(rec)
-            good = [h for h in hist if h["mean"] is not None and
-                    abs(h["mean"][0] - ref_mean) <= 0.1 * ref_sd and
-                    abs(h["sd"][0] / ref_sd - 1) <= 0.1]
-            return len(good) >= 3
-
-        recs = smc(logpost, [lo], [hi], n=64, seed=0, max_iter=25, callback=stop)
-        n_smc = None
-        for i, h in enumerate(recs):  # first iteration from which every later one is within 10 %
-            rest = recs[i:]
-            if all(r["mean"] is not None and abs(r["mean"][0] - ref_mean) <= 0.1 * ref_sd and
-                   abs(r["sd"][0] / ref_sd - 1) <= 0.1 for r in rest):
-                n_smc = h["solves"]
-                break
+        n_smc, recs = smc_solves_to_accuracy(model, params, data, one, fit1, [lo], [hi],
+                                             [ref_mean], [ref_sd], max_iter=25)
         out["accuracy"] = dict(ref_mean_ln_rdiss=ref_mean, ref_sd_ln_rdiss=ref_sd,
                                nuts_solves=n_nuts, nuts_warmup_solves=warm_solves,
                                smc_solves=n_smc, smc_history=recs)
@@ -305,26 +313,8 @@ def ridge(model, params, data, args, runs):
     o["nuts_uv_warmup_solves"] = warm_solves
     lo, hi = zip(*(support(q) for q in priors_for(two)))
 
-    def logpost(x):
-        v, _, okk = posterior.log_density_at(model, params, data, two, x, (fit2.Y, fit2.z),
-                                             chains=2)
-        return v, okk
-
-    hist = []
-
-    def stop(rec):
-        hist.append(rec)
-        good = [h for h in hist if h["mean"] is not None and
-                _within(h["mean"], h["sd"], rm, rs)]
-        return len(good) >= 3
-
-    recs = smc(logpost, list(lo), list(hi), n=64, seed=0, max_iter=args.smc_max_iter,
-               callback=stop)
-    n_smc = None
-    for i, h in enumerate(recs):
-        if all(r["mean"] is not None and _within(r["mean"], r["sd"], rm, rs) for r in recs[i:]):
-            n_smc = h["solves"]
-            break
+    n_smc, recs = smc_solves_to_accuracy(model, params, data, two, fit2, list(lo), list(hi),
+                                         rm, rs, max_iter=args.smc_max_iter)
     o["smc_solves_to_10pc"] = n_smc
     o["smc_iterations"] = len(recs)
     o["smc_solves_total"] = recs[-1]["solves"] if recs else 0

@@ -111,6 +111,14 @@ def _as_matrix_rhs(b, n, m):
     return (b[..., None], True) if b.ndim == 2 else (b, False)
 
 
+def _rhs_like(b, blocks):
+    """``b`` as ``(n, m, r)`` in the dtype of the solve with factor ``blocks (n, m, m)``,
+    and whether it was a single right-hand side."""
+    n, m, _ = blocks.shape
+    B, squeeze = _as_matrix_rhs(b, n, m)
+    return B.astype(jnp.result_type(B.dtype, blocks.dtype)), squeeze
+
+
 class BlockTridiagonalLU(eqx.Module):
     r"""Block LU factors of a block-tridiagonal matrix (module docstring).
 
@@ -132,9 +140,7 @@ class BlockTridiagonalLU(eqx.Module):
     @filter_jit
     def solve(self, b: Float[Array, "n m *r"]) -> Float[Array, "n m *r"]:
         """Solve ``A x = b`` for ``b`` of shape ``(n, m)`` or ``(n, m, r)``."""
-        n, m, _ = self.lu.shape
-        B, squeeze = _as_matrix_rhs(b, n, m)
-        B = B.astype(jnp.result_type(B.dtype, self.lu.dtype))
+        B, squeeze = _rhs_like(b, self.lu)
 
         def fwd(y_prev, inp):
             lu, piv, L_prev, b_i = inp
@@ -155,9 +161,7 @@ class BlockTridiagonalLU(eqx.Module):
     @filter_jit
     def solve_transpose(self, b: Float[Array, "n m *r"]) -> Float[Array, "n m *r"]:
         """Solve ``A^T x = b`` with the same factors, ``b`` of shape ``(n, m)`` or ``(n, m, r)``."""
-        n, m, _ = self.lu.shape
-        B, squeeze = _as_matrix_rhs(b, n, m)
-        B = B.astype(jnp.result_type(B.dtype, self.lu.dtype))
+        B, squeeze = _rhs_like(b, self.lu)
 
         def fwd(w_prev, inp):  # U^T w = b:  w_i = b_i - G_{i-1}^T w_{i-1}
             G_prev, b_i = inp
@@ -225,9 +229,7 @@ class BlockTridiagonalInverse(eqx.Module):
     @filter_jit
     def solve(self, b: Float[Array, "n m *r"]) -> Float[Array, "n m *r"]:
         """Solve ``A x = b`` for ``b`` of shape ``(n, m)`` or ``(n, m, r)``."""
-        n, m, _ = self.inv.shape
-        B, squeeze = _as_matrix_rhs(b, n, m)
-        B = B.astype(jnp.result_type(B.dtype, self.inv.dtype))
+        B, squeeze = _rhs_like(b, self.inv)
         Q = -self.inv @ _pad_front(self.lower[:-1])  # -D_i^{-1} L_{i-1}
         y = _affine_recurrence(Q, self.inv @ B)
         x = _affine_recurrence(-self.G[::-1], y[::-1])[::-1]
@@ -236,9 +238,7 @@ class BlockTridiagonalInverse(eqx.Module):
     @filter_jit
     def solve_transpose(self, b: Float[Array, "n m *r"]) -> Float[Array, "n m *r"]:
         """Solve ``A^T x = b`` with the same factors, ``b`` of shape ``(n, m)`` or ``(n, m, r)``."""
-        n, m, _ = self.inv.shape
-        B, squeeze = _as_matrix_rhs(b, n, m)
-        B = B.astype(jnp.result_type(B.dtype, self.inv.dtype))
+        B, squeeze = _rhs_like(b, self.inv)
         w = _affine_recurrence(-jnp.swapaxes(_pad_front(self.G[:-1]), 1, 2), B)
         invT = jnp.swapaxes(self.inv, 1, 2)
         Q = -invT @ jnp.swapaxes(self.lower, 1, 2)  # -D_i^{-T} L_i^T

@@ -49,6 +49,23 @@ def _run_linear(model, params, data, **kw):
     return posterior.sample(model, params, data, NAMES, backend=lg.LINEAR_BACKEND, **kw)
 
 
+def _assert_matches_exact(linear, data, res, min_ess):
+    """The draws against the exact Gaussian posterior of the linear model: mean and sd of each
+    parameter within 4 Monte-Carlo standard errors, r-hat < 1.05, the correlation within 0.1.
+    Returns the draws ``(N, 2)``."""
+    mean, cov = lg.exact_posterior(linear, data)
+    sd = np.sqrt(np.diag(cov))
+    th = res.theta.reshape(-1, 2)
+    diag = res.diagnostics()
+    for k, n in enumerate(NAMES):
+        ess = diag[n]["ess_bulk"]
+        assert ess > min_ess and diag[n]["rhat"] < 1.05
+        assert abs(th[:, k].mean() - mean[k]) < 4 * sd[k] / np.sqrt(ess)
+        assert abs(th[:, k].std() / sd[k] - 1) < 4 / np.sqrt(2 * ess)
+    assert abs(np.corrcoef(th.T)[0, 1] - cov[0, 1] / (sd[0] * sd[1])) < 0.1
+    return th
+
+
 @pytest.fixture(scope="module")
 def linear_run(linear, base_params):
     data = lg.synthetic_data(linear, TRUTH, SIGMA, 1)
@@ -57,18 +74,7 @@ def linear_run(linear, base_params):
 
 def test_linear_gaussian_mean_and_sd_within_monte_carlo_error(linear, linear_run):
     data, res = linear_run
-    mean, cov = lg.exact_posterior(linear, data)
-    sd = np.sqrt(np.diag(cov))
-    th = res.theta.reshape(-1, 2)
-    diag = res.diagnostics()
-    for k, n in enumerate(NAMES):
-        ess = diag[n]["ess_bulk"]
-        assert ess > 300
-        assert abs(th[:, k].mean() - mean[k]) < 4 * sd[k] / np.sqrt(ess)
-        assert abs(th[:, k].std() / sd[k] - 1) < 4 / np.sqrt(2 * ess)
-        assert diag[n]["rhat"] < 1.05
-    c = np.corrcoef(th.T)[0, 1]
-    assert abs(c - cov[0, 1] / (sd[0] * sd[1])) < 0.1
+    _assert_matches_exact(linear, data, res, min_ess=300)
     s = res.summary()
     assert s["failed_solves"] == 0 and s["divergences"] == 0
     assert s["forward_solves"] >= res.n_leapfrog.sum()
@@ -195,16 +201,7 @@ def test_dissipation_coordinates_leave_the_posterior_unchanged(linear, base_para
     res = _run_linear(linear, base_params, data, chains=2, draws=400, warmup=200,
                       reparam=_walled(1))
     assert res.reparam["kind"] == "dissipation" and res.phi is not None
-    mean, cov = lg.exact_posterior(linear, data)
-    sd = np.sqrt(np.diag(cov))
-    th = res.theta.reshape(-1, 2)
-    diag = res.diagnostics()
-    for k, n in enumerate(NAMES):
-        ess = diag[n]["ess_bulk"]
-        assert ess > 200 and diag[n]["rhat"] < 1.05
-        assert abs(th[:, k].mean() - mean[k]) < 4 * sd[k] / np.sqrt(ess)
-        assert abs(th[:, k].std() / sd[k] - 1) < 4 / np.sqrt(2 * ess)
-    assert abs(np.corrcoef(th.T)[0, 1] - cov[0, 1] / (sd[0] * sd[1])) < 0.1
+    th = _assert_matches_exact(linear, data, res, min_ess=200)
     cols, rows = res.draws_table()
     assert cols[-2:] == ["phi_u_ln_total_dissipation", "phi_s_gas_collisional_split"]
     np.testing.assert_allclose(rows[:, 4:6], th, rtol=1e-12)  # theta columns: mapped back

@@ -205,20 +205,6 @@ def _tol(model: CouetteModel):
     return jnp.asarray(model.tol, model.dtype)
 
 
-def build_solver(fn, guess_fn, kw):
-    """``(fn, run, guess)``: jitted solve ``run(params, Y0, z0, dt0)`` and jitted initial
-    guess of a residual ``fn`` with solver settings ``kw`` (the pseudo time step is traced,
-    so cold and warm starts share one executable). The scene driver itself uses
-    :class:`_Programs`; this stays for code that brings its own residual."""
-    from ...compilation import jit
-
-    @jit
-    def run(params, Y0, z0, dt0):
-        return _solver.solve_structured(fn, Y0, z0, params, **{**kw, "ptc_dt0": dt0})
-
-    return fn, run, jit(guess_fn)
-
-
 def _compiled(model: CouetteModel):
     """``(fn, run, guess)`` of one model structure: the residual, the solve
     ``run(params, Y0, z0, dt0, tol=model.tol) -> NewtonSolution`` and the initial guess
