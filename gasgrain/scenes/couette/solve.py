@@ -118,17 +118,11 @@ def _solver_kwargs(model: CouetteModel, tol=None):
     return kw
 
 
-_RESIDUALS: dict = {}
-
-
 def _residual(model: CouetteModel):
-    """The model's residual function, built once per model structure: every trace of it
-    (steady states, implicit derivatives, diagnostics) reuses one Python function, so the
-    nested jits inside the solver find their traces again."""
-    fn = _RESIDUALS.get(model.structure_key)
-    if fn is None:
-        fn = _RESIDUALS[model.structure_key] = make_residual(model)
-    return fn
+    """The model's residual function, built once per model structure (held by its
+    :class:`_Programs`): every trace of it (steady states, implicit derivatives, diagnostics)
+    reuses one Python function, so the nested jits inside the solver find their traces again."""
+    return _programs(model).fn
 
 
 _SOLUTION_FIELDS = ("Y", "z", "result", "steps", "residual_norm", "residual_history",
@@ -136,7 +130,7 @@ _SOLUTION_FIELDS = ("Y", "z", "result", "steps", "residual_norm", "residual_hist
 
 
 def _solution_record(sol) -> dict:
-    return {k: (sol.result._value if k == "result" else getattr(sol, k))
+    return {k: (jax.tree.leaves(sol.result)[0] if k == "result" else getattr(sol, k))
             for k in _SOLUTION_FIELDS}
 
 
@@ -168,7 +162,7 @@ class _Programs:
     def __init__(self, model: CouetteModel):
         from ...executables import Program
 
-        fn = _residual(model)
+        fn = make_residual(model)
         key = model.structure_key
 
         def newton(params, Y0, z0, dt0, tol):
