@@ -241,9 +241,11 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts, lu_
     init = (Y0, z0, F0_loc, F0_glob, jac0, nan, nan, jnp.array(0), jnp.asarray(True),
             RESULTS.successful, jnp.asarray(False), history, opts["ptc_dt0"], lin0)
 
+    step_limit = jnp.minimum(opts["step_limit"], max_steps)
+
     def cond(carry):
         step, first, _result, done = carry[7:11]
-        return first | ((~done) & (step < max_steps))
+        return first | ((~done) & (step < step_limit))
 
     def body(carry):
         Y, z, F_loc, F_glob, jac, fnorm, ftol, step, first, result, done, history, dt, lin = carry
@@ -373,6 +375,7 @@ def solve_structured(
     stall_ratio: float = 0.5,
     preconditioner: BorderedLU | None = None,
     refresh_first: bool | Array | None = None,
+    step_limit: int | Array | None = None,
 ) -> NewtonSolution:
     r"""Solve ``fn(Y, z, args) = (0, 0)`` by damped Newton with structured direct linear algebra.
 
@@ -388,7 +391,8 @@ def solve_structured(
     rtol, atol : float
         Tolerances of the scaled max-norm tests (module docstring).
     max_steps : int
-        Maximum number of accepted Newton steps (static).
+        Maximum number of accepted Newton steps (static: the length of
+        ``residual_history``).
     line_search : bool
         Backtracking (Armijo, halving) line search on :math:`\|F\|_2^2`; if False, full steps
         are taken and a non-finite trial stops the solve with ``RESULTS.nonfinite``.
@@ -417,6 +421,10 @@ def solve_structured(
         ``"krylov"`` only: a factorisation of (an approximation of) the Jacobian to start
         with, e.g. :func:`~gasgrain.solver.block_tridiagonal.factor_bordered` of the exact
         Jacobian at a converged neighbour; its shapes must be those of ``Y0, z0``.
+    step_limit : int or int Array, optional
+        A lower cap on the accepted steps that may be traced (one compiled program serves
+        every value; e.g. a bold first attempt that should give up early). Default
+        ``max_steps``; values above it are ``max_steps``.
     refresh_first : bool or bool Array, optional
         Assemble and factorise at ``Y0`` before the first GMRES (may be traced, so one
         compiled program serves both). Default: True without ``preconditioner`` (then it
@@ -464,6 +472,7 @@ def solve_structured(
         ptc_dt0=jnp.asarray(jnp.inf if ptc_dt0 is None else ptc_dt0, dtype),
         ptc_dt_max=jnp.asarray(ptc_dt_max, dtype), ptc_mask=arr(ptc_mask, 1.0),
         refresh_first=jnp.asarray(refresh_first, bool),
+        step_limit=jnp.asarray(max_steps if step_limit is None else step_limit, jnp.int32),
     )
     kopts = dict(
         rtol=jnp.asarray(krylov_rtol, dtype), restart=int(krylov_restart),

@@ -59,14 +59,19 @@ friction (about 1.5e3 per wall face at the defaults), ``B x n_psi`` without.
 Compile time (the frictional path is the costly one). XLA:CPU compiles every fused kernel
 as its own LLVM module (some 40 ms each on 2 cores, more with transcendental functions), so
 what counts is the number of kernels, more than the number of ops. Hence: compact Bessel fits
-(:mod:`._bessel`), ``1 - erf`` rather than ``erfc`` (one op instead of ~180), one stacked
-reduction for all the node sums and one for all the ``psi`` means, and, for derivatives, the
-hand-written JVP of :func:`friction_sums` inside the elementwise ``custom_jvp`` of
-:func:`wall_ratios` (:func:`elementwise_jvp`): every outer ``jvp``/``vjp``/``linearize``
-compiles one forward pass over one-hot tangents with the values batched along, instead of
-transforming the quadrature op by op. Measured on the Couette call pattern (2 faces, CPU time
-of XLA compilation, 2 loaded cores): value + jacfwd + vjp + linearize/vmap 17.8 s before,
+(:mod:`._bessel`), ``1 - erf`` rather than ``erfc`` (one op instead of ~180), one reduction
+for all the ``psi`` means, and, for derivatives, the hand-written JVP of :func:`friction_sums`
+inside the elementwise ``custom_jvp`` of :func:`wall_ratios` (:func:`elementwise_jvp`): every
+outer ``jvp``/``vjp``/``linearize`` compiles one forward pass over one-hot tangents, instead
+of transforming the quadrature op by op. Measured on the Couette call pattern (2 faces, CPU
+time of XLA compilation, 2 loaded cores): value + jacfwd + vjp + linearize/vmap 17.8 s before,
 4.4 s after; values and derivatives equal to 2e-13.
+
+Run time. The frictional quadrature is most of the cost of a Couette residual (2D cell
+64 x 16: 2.8 of 2.9 ms per residual evaluation, 36 bumpy and 132 flat wall faces). Its node
+sums are therefore reduced row by row (:func:`friction_sums`: every node value computed once),
+and the partials of :func:`elementwise_jvp` are computed with the values shared between the
+directions: residual 3.3 -> 1.4 ms, its JVP 7.4 -> 2.1 ms on that cell.
 """
 
 from __future__ import annotations
@@ -193,9 +198,13 @@ def friction_sums(a, b, c1, alpha, n_r, tangents=None):
 
     Returns ``(ft, dt)``; with ``tangents`` (of ``a, b, c1, alpha``, arrays) also their
     tangents, ``((ft, dt), (t_ft, t_dt))``, from the closed-form partials (plain JAX: a
-    hand-written JVP, contracted with the tangents at the nodes). Values and tangents are
-    reduced over the nodes in one stacked reduction, so that every node-level intermediate
-    has one consumer and XLA emits one kernel for all the rows (compile time).
+    hand-written JVP, contracted with the tangents at the nodes). Each row (value or
+    tangent) is reduced over the nodes by its own product with the weights (a ``dot``), so
+    the rows are materialised and every node-level intermediate (Rice densities, truncated
+    moments) is computed once per node. A stacked elementwise reduction (one kernel) made
+    XLA recompute the whole node graph for every row: 2.4x slower for the values, 3.8x with
+    tangents (36 x 2 x 24 contact angles, 32 nodes, 2-core CPU: 2.34 -> 0.96 ms and 4.91 ->
+    1.28 ms), for some 5 % less compile time.
     """
     t, w_r = legendre_unit(n_r)
     t = jnp.asarray(t).reshape((1,) * jnp.ndim(a) + (-1,))
@@ -240,7 +249,7 @@ def friction_sums(a, b, c1, alpha, n_r, tangents=None):
         )
         rows = jnp.broadcast_arrays(*rows, t_d1 * mt + d1 * t_mt, t_d0 * diss + d0 * t_diss)
     w_r = jnp.asarray(w_r).reshape((1,) * t.ndim + (-1,))  # (stack, ..., node)
-    sums = jnp.sum(jnp.stack(rows) * w_r, axis=-1)
+    sums = jnp.stack([row @ w_r.reshape(-1) for row in rows])
     out = span[None, ..., 0] * sums
     if tangents is None:
         return out[0], out[1]
@@ -248,12 +257,15 @@ def friction_sums(a, b, c1, alpha, n_r, tangents=None):
     return (out[0], out[1]), (t_out[0], t_out[1])
 
 
-# Compile time against run time of the derivative pass (Couette call pattern, 2 faces, 2 loaded
-# cores; XLA compile CPU time of value + jacfwd + vjp + linearize/vmap, and one jacfwd call):
-# True: 4.3 s, 8 ms (primal and tangent ops share shapes and kernels, the node-level values
-# are recomputed per direction); False: 6.3 s, 1.1 ms. Before this module's rewrite: 17.8 s,
-# 2.4 ms.
-_BATCH_VALUES = True
+# Compile time against run time of the derivative pass. First measured (Couette call pattern,
+# 2 faces, 2 loaded cores; XLA compile CPU time of value + jacfwd + vjp + linearize/vmap, and
+# one jacfwd call): True: 4.3 s, 8 ms (primal and tangent ops share shapes and kernels, the
+# node-level values are recomputed per direction); False: 6.3 s, 1.1 ms. Re-measured with the
+# per-row node reductions of friction_sums (2D cell 64 x 16, quiet 2-core machine): the
+# parameter Jacobian at the 2D root runs in 17.6 ms with False against 28.5 ms with True
+# (56.5 ms before the per-row reductions), for 0.3 s more compile time (8.0 s against 7.7 s).
+# Now that compiled programs are kept on disk, run time wins.
+_BATCH_VALUES = False
 
 
 def elementwise_jvp(fn, fn_jvp):

@@ -65,6 +65,10 @@ __all__ = [
 
 PTC_DT0 = 0.1  # pseudo time step of a cold start (scaled residual units)
 PTC_DT0_FAST = 1.0  # 1D cold starts try this first, then PTC_DT0
+# ... for at most this many steps: the bold start converges in 13 steps where it helps (the
+# dilute cells) and wastes its whole max_steps where it fails (e.g. the Fig. 2 cell at 64
+# cells: 60 steps, 3x the cautious solve)
+FAST_STEP_LIMIT = 25
 PTC_DT0_WARM = 1e3  # warm starts: essentially Newton, the pseudo-time shift only as a safeguard
 STOKES_CONTINUATION_START = 1e4  # nearly dry cell where robust solves start
 
@@ -151,7 +155,8 @@ class _Programs:
     them. Every run-time value is an argument: parameters, initial state, pseudo time step
     and tolerance.
 
-    - ``newton(params, Y0, z0, dt0, tol)``: the damped Newton / Newton-Krylov solve;
+    - ``newton(params, Y0, z0, dt0, tol, limit)``: the damped Newton / Newton-Krylov solve
+      (``limit``: the most steps, at most ``model.max_steps``);
     - ``guess(params)``: the shear-estimate initial guess;
     - ``from_1d(params, Y1, z1)`` (2D): the 1D profile extended in z;
     - ``post(params, Y, z)``: everything :func:`solve_scene` and :func:`continuation` read
@@ -165,8 +170,8 @@ class _Programs:
         fn = make_residual(model)
         key = model.structure_key
 
-        def newton(params, Y0, z0, dt0, tol):
-            kw = {**_solver_kwargs(model, tol), "ptc_dt0": dt0}
+        def newton(params, Y0, z0, dt0, tol, limit):
+            kw = {**_solver_kwargs(model, tol), "ptc_dt0": dt0, "step_limit": limit}
             return _solution_record(_solver.solve_structured(fn, Y0, z0, params, **kw))
 
         def guess(params):
@@ -201,13 +206,15 @@ def _tol(model: CouetteModel):
 
 def _compiled(model: CouetteModel):
     """``(fn, run, guess)`` of one model structure: the residual, the solve
-    ``run(params, Y0, z0, dt0, tol=model.tol) -> NewtonSolution`` and the initial guess
-    ``guess(params) -> (Y0, z0)``, all served by :class:`_Programs`."""
+    ``run(params, Y0, z0, dt0, tol=model.tol, limit=model.max_steps) -> NewtonSolution`` and
+    the initial guess ``guess(params) -> (Y0, z0)``, all served by :class:`_Programs`."""
     progs = _programs(model)
 
-    def run(params, Y0, z0, dt0, tol=None):
+    def run(params, Y0, z0, dt0, tol=None, limit=None):
         tol = _tol(model) if tol is None else jnp.asarray(tol, model.dtype)
-        return _solution(progs.newton(params, Y0, z0, jnp.asarray(dt0, model.dtype), tol))
+        limit = jnp.asarray(model.max_steps if limit is None else limit, jnp.int32)
+        return _solution(progs.newton(params, Y0, z0, jnp.asarray(dt0, model.dtype), tol,
+                                      limit))
 
     def guess(params):
         d = progs.guess(params)
@@ -246,8 +253,9 @@ def solve_couette_with_guess(model: CouetteModel, params: CouetteParams, Y0=None
     if not model.nz:
         # a bolder pseudo time step first: the dilute cells (nu_mean <~ 0.05, slip-dominated)
         # crawl at PTC_DT0 (54 of 60 steps at nu_mean = 0.02, 13 at PTC_DT0_FAST); the
-        # cautious start stays the fallback (one more 1D solve, a few ms)
-        sol = run(params, Y0, z0, jnp.asarray(PTC_DT0_FAST))
+        # cautious start stays the fallback (one more 1D solve, a few ms); the bold one gives
+        # up after FAST_STEP_LIMIT steps
+        sol = run(params, Y0, z0, jnp.asarray(PTC_DT0_FAST), limit=FAST_STEP_LIMIT)
         if _ok(sol):
             return sol, dict(info, guess="shear")
     return run(params, Y0, z0, jnp.asarray(PTC_DT0)), dict(info, guess="shear")
@@ -453,12 +461,13 @@ def _precompile(model, params):
     progs = _programs(model)
     g = progs.guess(params)
     dt0 = jnp.asarray(PTC_DT0, model.dtype)
-    progs.newton.prepare(params, g["Y"], g["z"], dt0, _tol(model))
+    limit = jnp.asarray(model.max_steps, jnp.int32)
+    progs.newton.prepare(params, g["Y"], g["z"], dt0, _tol(model), limit)
     progs.post.prepare(params, g["Y"], g["z"])
     if model.nz:
         radial = model.radial()
         g1 = _programs(radial).guess(params)
-        _programs(radial).newton.prepare(params, g1["Y"], g1["z"], dt0, _tol(radial))
+        _programs(radial).newton.prepare(params, g1["Y"], g1["z"], dt0, _tol(radial), limit)
         progs.from_1d.prepare(params, g1["Y"], g1["z"])
 
 
