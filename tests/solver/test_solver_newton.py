@@ -221,3 +221,20 @@ def test_newton_krylov_starts_from_a_given_preconditioner():
         solve_structured(bvp, Y0, z0, a1, preconditioner=lu)
     with pytest.raises(ValueError, match="refresh_first"):
         solve_structured(bvp, Y0, z0, a1, linear_solver="krylov", refresh_first=False)
+
+
+def test_a_traced_step_limit_stops_early_in_one_program():
+    """``step_limit`` caps the accepted steps below ``max_steps`` and may be traced: one
+    compiled solve serves every limit (the Couette driver's bold first attempt gives up
+    early with it); the history keeps the static length, and the full limit converges."""
+    Y0, z0 = bvp_guess(N)
+    args = bvp_args(alpha=1.5)
+    full = solve_structured(bvp, Y0, z0, args)
+    assert full.result == OK and int(full.steps) >= 3
+    run = jax.jit(lambda lim: solve_structured(bvp, Y0, z0, args, max_steps=20, step_limit=lim))
+    short = run(2)
+    assert short.result == RESULTS.max_steps_reached and int(short.steps) == 2
+    assert short.residual_history.shape == (21,)
+    again = run(50)  # above max_steps: max_steps
+    assert again.result == OK and int(again.steps) == int(full.steps)
+    assert run._cache_size() == 1
