@@ -28,8 +28,8 @@ cold 2D solve is :func:`gasgrain.scenes.couette.solve_robust`. A 2D *sweep*
 the predictor is the tangent at the previous root, :math:`Y_k \approx Y_{k-1} +
 (\partial Y/\partial\vartheta)\,\Delta\vartheta` in the fits' unconstrained coordinates
 :math:`\vartheta` (``ln St``, ``logit e``, ...; the tangents are the implicit derivatives the
-Jacobian of the previous member already computed), made quadratic (Hermite) when the last
-three members lie on one straight line in :math:`\vartheta`; the corrector is Newton-Krylov
+Jacobian of the previous member already computed), made cubic (Hermite, with the tangents
+at both previous roots) when the last three members lie on one straight line in :math:`\vartheta`; the corrector is Newton-Krylov
 preconditioned by the factorisation at the previous root (no assembly until it goes stale),
 started from the predictor (first order: from whichever of predictor and previous root is
 nearer the root by one chord-Newton step with that factorisation, :func:`_newton_fn`).
@@ -305,8 +305,9 @@ def _root_record(model, params, Y, z, dY, dz, lu) -> _Root:
 def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
     r"""Predictor at unconstrained parameters ``u`` from the last root (tangent, first
     order) and, when the last three members are collinear in ``u``, the one before it
-    (Hermite: the quadratic through both roots with the last tangent). ``None`` if ``u``
-    cannot be compared (e.g. St = inf on one side)."""
+    (cubic Hermite: the cubic through both roots with both tangents, exact on cubic paths;
+    extrapolation error :math:`O(\Delta u^4)` against :math:`O(\Delta u^2)` of the
+    tangent). ``None`` if ``u`` cannot be compared (e.g. St = inf on one side)."""
     du = u - prev.u
     if not np.all(np.isfinite(du)):
         return None
@@ -319,11 +320,20 @@ def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
             e = d0 / h
             t = float(du @ e)
             if np.linalg.norm(du - t * e) <= 1e-9 * max(abs(t), h):  # on the same line
-                # Y(s) = Y1 + T1 s + c s^2 through Y(-h) = Y0, with T1 = dY/du . e
-                cY = (np.asarray(prev2.Y) - np.asarray(prev.Y)
-                      + h * np.tensordot(e, prev.dY, axes=1)) / h**2
-                cz = (np.asarray(prev2.z) - np.asarray(prev.z) + h * (e @ prev.dz)) / h**2
-                Y, z = Y + cY * t**2, z + cz * t**2
+                # Y(s) = Y1 + T1 s + c2 s^2 + c3 s^3 with Y(-h) = Y0 and Y'(-h) = T0, the
+                # tangents T = dY/du . e: with A = (Y0 - Y1 + h T1)/h^2 and
+                # B = (T0 - T1)/h, c2 = 3A + B and c3 = (2A + B)/h
+                def coefficients(x1, x0, d1, d0_):
+                    A = (x0 - x1 + h * np.tensordot(e, d1, axes=1)) / h**2
+                    B = (np.tensordot(e, d0_, axes=1) - np.tensordot(e, d1, axes=1)) / h
+                    return 3.0 * A + B, (2.0 * A + B) / h
+
+                c2, c3 = coefficients(np.asarray(prev.Y), np.asarray(prev2.Y), prev.dY,
+                                      prev2.dY)
+                Y = Y + c2 * t**2 + c3 * t**3
+                c2, c3 = coefficients(np.asarray(prev.z), np.asarray(prev2.z), prev.dz,
+                                      prev2.dz)
+                z = z + c2 * t**2 + c3 * t**3
                 if info is not None:
                     info["hermite"] = True
     return Y, z
@@ -354,7 +364,9 @@ def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=N
         Y, z, ok, steps = sol.Y, sol.z, bool(_successful(sol)), int(sol.steps)
         t1 = time.perf_counter()
         out = _at_root(model, params, Y, z, ok, steps, column, backend)
+        hist = np.asarray(sol.residual_history)
         LAST_SWEEP.append(dict(steps=steps, gmres=int(sol.linear_iterations),
+                               history=hist[np.isfinite(hist)],
                                refreshes=int(sol.jacobian_refreshes), predictor=bool(took),
                                hermite=how.get("hermite", False), ok=ok, newton_s=t1 - t0,
                                root_s=time.perf_counter() - t1))

@@ -113,21 +113,24 @@ def test_sweep_newton_options_are_the_drivers(cell):
             np.testing.assert_array_equal(np.asarray(kw[k]), np.asarray(v), err_msg=k)
 
 
-def test_hermite_predictor_is_exact_on_quadratic_paths():
-    """On a state quadratic in the parameters along a line the Hermite predictor (last two
-    roots, last tangent) is exact; off the line it falls back to the tangent (first order)."""
+def test_hermite_predictor_is_exact_on_cubic_paths():
+    """On a state cubic in the parameters along a line the Hermite predictor (last two
+    roots and their tangents) is exact; off the line it falls back to the tangent (first
+    order), whose error is the path's curvature."""
     rng = np.random.default_rng(3)
-    A, B, C = (rng.normal(size=(2, 5, 3)) for _ in range(3))
-    a, c = rng.normal(size=2), rng.normal(size=2)
+    A, B, C, D = (rng.normal(size=(5, 3)) for _ in range(4))
+    a, c, d = rng.normal(size=3)
     e = np.array([0.6, 0.8])  # the line u(s) = u0 + s e
+
+    def path(s_):
+        return A + B * s_ + C * s_**2 + D * s_**3, np.array([a * s_ + c * s_**2 + d * s_**3])
 
     def root(u):
         s_ = (u - u0) @ e
-        Y = A[0] + B[0] * s_ + C[0] * s_**2
+        Y, z = path(s_)
         # dY/du: the derivative along e only (the state depends on s alone)
-        dY = np.stack([(B[0] + 2 * C[0] * s_) * e[i] for i in range(2)])
-        z = np.array([a @ e * s_ + c @ e * s_**2])
-        dz = np.stack([[(a @ e + 2 * c @ e * s_) * e[i]] for i in range(2)])
+        dY = np.stack([(B + 2 * C * s_ + 3 * D * s_**2) * e[i] for i in range(2)])
+        dz = np.stack([[(a + 2 * c * s_ + 3 * d * s_**2) * e[i]] for i in range(2)])
         return forward._Root(u, Y, z, dY, dz, None)
 
     u0 = np.array([0.3, -1.0])
@@ -136,8 +139,11 @@ def test_hermite_predictor_is_exact_on_quadratic_paths():
     Y, z = forward._predict(r1, r0, target.u)
     np.testing.assert_allclose(Y, target.Y, atol=1e-12)
     np.testing.assert_allclose(z, target.z, atol=1e-12)
-    Yt, _ = forward._predict(r1, None, target.u)  # tangent only: error C (0.7)^2
-    np.testing.assert_allclose(Yt + C[0] * 0.7**2, target.Y, atol=1e-12)
+    Yt, _ = forward._predict(r1, None, target.u)  # tangent only
+    s1, s2 = 0.5, 1.2
+    tangent = path(s1)[0] + (B + 2 * C * s1 + 3 * D * s1**2) * (s2 - s1)
+    np.testing.assert_allclose(Yt, tangent, atol=1e-12)
+    assert np.abs(Yt - target.Y).max() > 0.1
     off = target.u + np.array([0.8, -0.6]) * 0.1  # not on the line: first order only
     Yo, _ = forward._predict(r1, r0, off)
     np.testing.assert_allclose(Yo, forward._predict(r1, None, off)[0], atol=0)
