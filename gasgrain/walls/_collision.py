@@ -249,7 +249,10 @@ def friction_sums(a, b, c1, alpha, n_r, tangents=None):
         )
         rows = jnp.broadcast_arrays(*rows, t_d1 * mt + d1 * t_mt, t_d0 * diss + d0 * t_diss)
     w_r = jnp.asarray(w_r).reshape((1,) * t.ndim + (-1,))  # (stack, ..., node)
-    sums = jnp.stack([row @ w_r.reshape(-1) for row in rows])
+    if _STACKED_NODE_SUMS:  # the former single-kernel reduction (benchmark baseline)
+        sums = jnp.sum(jnp.stack(rows) * w_r, axis=-1)
+    else:
+        sums = jnp.stack([row @ w_r.reshape(-1) for row in rows])
     out = span[None, ..., 0] * sums
     if tangents is None:
         return out[0], out[1]
@@ -266,6 +269,10 @@ def friction_sums(a, b, c1, alpha, n_r, tangents=None):
 # (56.5 ms before the per-row reductions), for 0.3 s more compile time (8.0 s against 7.7 s).
 # Now that compiled programs are kept on disk, run time wins.
 _BATCH_VALUES = False
+#: True restores the former node reduction of :func:`friction_sums` (all rows stacked into
+#: one elementwise reduction, every row recomputing the node graph); read when a program is
+#: traced; ``benchmarks/wall_quadrature.py`` measures both.
+_STACKED_NODE_SUMS = False
 
 
 def elementwise_jvp(fn, fn_jvp):
