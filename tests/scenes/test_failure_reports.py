@@ -114,6 +114,19 @@ def test_very_dilute_cell_converges_with_margin(dilute):
     assert abs(float(np.mean(res.profile["nu"])) - 0.02) < 2e-3
 
 
+@pytest.mark.parametrize("nu_mean", [0.005, 0.01])
+def test_the_bold_start_keeps_the_dilutest_cells(dilute, nu_mean):
+    """At nu_mean = 0.005 and 0.01 the cautious pseudo-time start fails within its 60 steps
+    and the bold one converges in 22-28: its step limit (``FAST_STEP_LIMIT``) must leave
+    them that many. Same model as the fixture."""
+    from gasgrain.scenes.couette import solve as drv
+
+    assert drv.FAST_STEP_LIMIT >= 32
+    res = solve_scene(load_scene("microgravity-cell-dilute", SMALL + [f"flow.nu_mean={nu_mean}"]))
+    assert res.converged and res.summary["stokes_continuation"] == []
+    assert abs(float(np.mean(res.profile["nu"])) - nu_mean) < 0.1 * nu_mean
+
+
 def test_near_equal_wall_speeds_are_not_called_a_jam(dilute):
     """Walls at 1.0 and 0.999: a rigid rotation of 999 dU; the report names the mean speed
     and draws no jam from the iterate (issue 13)."""

@@ -65,10 +65,11 @@ __all__ = [
 
 PTC_DT0 = 0.1  # pseudo time step of a cold start (scaled residual units)
 PTC_DT0_FAST = 1.0  # 1D cold starts try this first, then PTC_DT0
-# ... for at most this many steps: the bold start converges in 13 steps where it helps (the
-# dilute cells) and wastes its whole max_steps where it fails (e.g. the Fig. 2 cell at 64
-# cells: 60 steps, 3x the cautious solve)
-FAST_STEP_LIMIT = 25
+# ... for at most this many steps. Where the bold start helps (the dilute cells, where the
+# cautious one fails) it converges in 10-28 steps (nu_mean 0.05 ... 0.005, St 10 ... inf, 64
+# and 256 cells); where it fails it fails within 11 steps or stalls to the step limit (the
+# Fig. 2 cell at 64 cells: 60 steps, 3x the cautious solve that follows)
+FAST_STEP_LIMIT = 40
 PTC_DT0_WARM = 1e3  # warm starts: essentially Newton, the pseudo-time shift only as a safeguard
 STOKES_CONTINUATION_START = 1e4  # nearly dry cell where robust solves start
 
