@@ -417,20 +417,18 @@ def _warning(name, e, s) -> str:
 
 
 # --------------------------------------------------------------------------- scene adapters
-def settings_from_scene(scene, walls: Sequence[WallSlip] = ()) -> CellSettings:
+def settings_from_scene(scene, walls: Sequence[WallSlip] = (),
+                        r_diss_ref: float | None = None) -> CellSettings:
     """:class:`CellSettings` of a :class:`gasgrain.scenes.spec.Scene` (dimensionless cell
-    units: tau_s* = St W / d, docs/physics.md §1), with the bumpy walls' slip ``walls``."""
+    units: tau_s* = St W / d, docs/physics.md §1), with the bumpy walls' slip ``walls``.
+    ``r_diss_ref``: R_diss at the end of Sangani's fit (:data:`RDISS_FIT_NU_MAX`) if already
+    computed (the cell driver's compiled post-processing does), else computed here."""
     from ..closures import radial_distribution as rd
-    from ..closures import sangani
 
     st = float(scene.flow.stokes)
     dry = not math.isfinite(st)
     g0 = scene.material.g0
-    nu_end = RDISS_FIT_NU_MAX
-    r_ref = float(sangani.r_diss(nu_end, rd.RADIAL_DISTRIBUTIONS[g0](nu_end),
-                                 k1_coeffs=tuple(scene.gas.k1),
-                                 log_eps_m=math.log(scene.gas.eps_m),
-                                 rdiss_scale=scene.gas.rdiss_scale))
+    r_ref = float(_r_diss(scene, RDISS_FIT_NU_MAX) if r_diss_ref is None else r_diss_ref)
     return CellSettings(
         packing=float(rd.PACKING[g0]), g0=g0, tau_s=None if dry else st * scene.width,
         gas_dissipation=bool(scene.effects.gas_dissipation) and not dry,
@@ -439,14 +437,24 @@ def settings_from_scene(scene, walls: Sequence[WallSlip] = ()) -> CellSettings:
         gap_over_radius=float(scene.gap_over_radius))
 
 
-def fields_from_solution(scene, profile, fields=None) -> CellFields:
+def _r_diss(scene, nu):
+    """Sangani's R_diss at ``nu`` with the scene's g0 and coefficients (eager JAX)."""
+    from ..closures import radial_distribution as rd
+    from ..closures import sangani
+
+    return np.asarray(sangani.r_diss(nu, rd.RADIAL_DISTRIBUTIONS[scene.material.g0](nu),
+                                     k1_coeffs=tuple(scene.gas.k1),
+                                     log_eps_m=math.log(scene.gas.eps_m),
+                                     rdiss_scale=scene.gas.rdiss_scale), dtype=float)
+
+
+def fields_from_solution(scene, profile, fields=None, r_diss=None) -> CellFields:
     """:class:`CellFields` of a solved cell: the 1D ``profile`` columns (``r_over_d``, ``nu``,
     ``T_over_dU2``), or in 2D the ``fields`` maps (``r_over_d``, ``z_over_d``, ``nu``,
     ``T_over_dU2`` of shape (nr, nz)); faces and volumes from the scene's grid
     (:func:`gasgrain.geometry.make_radial_grid`; uniform z). R_diss of the solution with the
-    scene's g0 and Sangani coefficients (for the detail of ``rdiss_fit_range``)."""
-    from ..closures import radial_distribution as rd
-    from ..closures import sangani
+    scene's g0 and Sangani coefficients (for the detail of ``rdiss_fit_range``), or
+    ``r_diss`` if already computed (the cell driver's compiled post-processing does)."""
     from ..geometry import make_radial_grid
 
     g = scene.geometry
@@ -466,26 +474,27 @@ def fields_from_solution(scene, profile, fields=None) -> CellFields:
         z = np.asarray(src["z_over_d"], dtype=float)
         zf = np.linspace(0.0, float(g.depth), nu.shape[1] + 1)
         vol = vol[:, None] * np.diff(zf)[None, :]
-    r_diss = np.asarray(sangani.r_diss(nu, rd.RADIAL_DISTRIBUTIONS[scene.material.g0](nu),
-                                       k1_coeffs=tuple(scene.gas.k1),
-                                       log_eps_m=math.log(scene.gas.eps_m),
-                                       rdiss_scale=scene.gas.rdiss_scale))
+    r_diss = _r_diss(scene, nu) if r_diss is None else np.asarray(r_diss, dtype=float)
     return CellFields(r=r, nu=nu, T=T, volume=vol, z=z, r_faces=rf, z_faces=zf,
                       r_diss=r_diss)
 
 
-def assess_scene(scene, profile, fields=None, wall_xi=None) -> Validity:
+def assess_scene(scene, profile, fields=None, wall_xi=None, r_diss=None,
+                 r_diss_ref=None) -> Validity:
     """:func:`assess` of a solved cell from its scene and outputs (what the cell solver
     calls). ``wall_xi``: ``{"inner": xi, "outer": xi}``, slip / sqrt(T) at the bumpy walls (a
-    scalar in 1D, one value per wall cell along z in 2D)."""
+    scalar in 1D, one value per wall cell along z in 2D). ``r_diss`` (on the cells of the
+    profile or fields) and ``r_diss_ref`` (at :data:`RDISS_FIT_NU_MAX`): Sangani's R_diss if
+    already computed, else computed here (:func:`fields_from_solution`,
+    :func:`settings_from_scene`)."""
     planes = dict(zip(("inner", "outer"), scene.bump_planes))
     z = None if fields is None else np.asarray(fields["z_over_d"], dtype=float)
     walls = []
     for name, xi in (wall_xi or {}).items():
         xi = np.asarray(xi, dtype=float)
         walls.append(WallSlip(name, float(planes[name]), xi, z if xi.size > 1 else None))
-    return assess(fields_from_solution(scene, profile, fields),
-                  settings_from_scene(scene, walls))
+    return assess(fields_from_solution(scene, profile, fields, r_diss),
+                  settings_from_scene(scene, walls, r_diss_ref))
 
 
 def _block(validity) -> dict:

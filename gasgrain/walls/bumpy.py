@@ -76,9 +76,12 @@ def bump_contact_angle(bump_diameter=1.0, bump_gap=0.5, d=1.0):
     >>> round(float(bump_contact_angle(1.0, 0.0, 1.0)), 6)  # pi/6
     0.523599
     """
-    x = (jnp.asarray(bump_diameter, float) + bump_gap) / (jnp.asarray(d, float) + bump_diameter)
+    # NumPy for plain numbers (a scene's set-up: no eager JAX operation, each of which compiles
+    # a small program once per process), JAX for arrays and tracers (differentiable)
+    xp = jnp if any(isinstance(a, jax.Array) for a in (bump_diameter, bump_gap, d)) else np
+    x = (xp.asarray(bump_diameter, float) + bump_gap) / (xp.asarray(d, float) + bump_diameter)
     ok = x < 1.0
-    return jnp.where(ok, jnp.arcsin(jnp.where(ok, x, 0.5)), 0.5 * np.pi)
+    return xp.where(ok, xp.arcsin(xp.where(ok, x, 0.5)), 0.5 * np.pi)
 
 
 def slip_coefficient(theta_b):

@@ -59,6 +59,23 @@ def test_dense_cs_cell_reports_the_packing_violation(dense):
     json.dumps(v)
 
 
+def test_the_drivers_block_equals_one_computed_from_the_scene(dense):
+    """The driver takes R_diss for the validity checks from its compiled post-processing
+    (no eager JAX); the same criteria follow from the scene and the profile alone, with R_diss
+    evaluated here (the dense cell violates ``rdiss_fit_range``, so R_diss matters). The
+    wall criterion is left out: it needs the wall slip, which the profile does not hold."""
+    from gasgrain.scenes.validity import assess_scene
+
+    ref = assess_scene(load_scene("microgravity-cell-1d", CS), dense.profile).block
+    mine = dense.summary["validity"]
+    assert mine["criteria"]["rdiss_fit_range"]["violated"]
+
+    def cell(block):
+        return {n: v for n, v in block["criteria"].items() if n != "small_slip_wall"}
+
+    assert json.dumps(cell(mine), sort_keys=True) == json.dumps(cell(ref), sort_keys=True)
+
+
 def test_dilute_cell_reports_no_packing(dense):
     res = solve_scene(load_scene("microgravity-cell-dilute", CS))
     v = res.summary["validity"]

@@ -43,6 +43,11 @@ def test_contact_angle_clip_and_scaling():
     assert float(bump_contact_angle(2e-3, 1e-3, 2e-3)) == pytest.approx(TH_HALF)
     g = jax.grad(lambda s: bump_contact_angle(1.0, s, 1.0))(0.5)
     assert float(g) == pytest.approx(1.0 / (2.0 * np.cos(TH_HALF)), rel=1e-10)
+    # plain numbers take the NumPy path (no eager JAX), arrays the JAX one: the same values
+    for gap in (0.0, 0.5, 3.0):
+        plain = bump_contact_angle(1.0, gap, 1.0)
+        assert isinstance(plain, (float, np.floating, np.ndarray))
+        assert float(plain) == float(bump_contact_angle(jnp.asarray(1.0), gap, 1.0))
 
 
 def test_coefficients_small_angle_branch():

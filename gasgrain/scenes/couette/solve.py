@@ -417,7 +417,12 @@ def _post_record(model, params, Y, z) -> dict:
     """Flat record of what the scene driver reads from a converged state (one program):
     ``obs.*`` the observables (2D: fields), ``profile.*`` (2D) their depth averages,
     ``wall.v`` / ``wall.T_w`` the bumpy walls' slip and temperature, ``side.v`` (2D) the side
-    walls' slip, ``balance.*`` the torque and power audit (:func:`.audit.balances`)."""
+    walls' slip, ``balance.*`` the torque and power audit (:func:`.audit.balances`),
+    ``validity.r_diss`` Sangani's R_diss on the cells and ``validity.r_diss_ref`` at the end
+    of its fit (what the validity checks read; here they cost no eager JAX operations)."""
+    from ...closures import sangani
+    from ..validity import RDISS_FIT_NU_MAX
+
     obs = dict(observables(model, params, Y, z))
     out = {f"profile.{k}": v for k, v in obs.pop("profile", {}).items()}
     out.update({f"obs.{k}": v for k, v in obs.items()})
@@ -426,6 +431,13 @@ def _post_record(model, params, Y, z) -> dict:
     if model.nz:
         out["side.v"] = parts["side"]["v"]
     out.update({f"balance.{k}": v for k, v in balances(Y, z, params, model).items()})
+
+    def r_diss(nu):
+        return sangani.r_diss(nu, model.kt.g0(nu), k1_coeffs=params.k1,
+                              log_eps_m=params.log_eps_m, rdiss_scale=params.rdiss_scale)
+
+    out["validity.r_diss"] = r_diss(obs["nu"])
+    out["validity.r_diss_ref"] = r_diss(jnp.asarray(RDISS_FIT_NU_MAX, obs["nu"].dtype))
     return out
 
 
@@ -440,20 +452,24 @@ def _post(model, params, Y, z) -> dict:
     else:
         prof, fields = obs, None
     return dict(profile=prof, fields=fields, wall=dict(v=rec["wall.v"], T_w=rec["wall.T_w"]),
+                r_diss=dict(r_diss=rec["validity.r_diss"],
+                            r_diss_ref=float(rec["validity.r_diss_ref"])),
                 side_v=rec.get("side.v"),
                 balances={k[8:]: float(v) for k, v in rec.items() if k.startswith("balance.")})
 
 
-def _validity(scene, model, wall, prof, fields):
+def _validity(scene, model, wall, prof, fields, r_diss=None):
     """The validity block of a converged solution (:func:`gasgrain.scenes.validity.
-    assess_scene`), with the bumpy walls' slip / sqrt(T) (per wall cell along z in 2D)."""
+    assess_scene`), with the bumpy walls' slip / sqrt(T) (per wall cell along z in 2D) and
+    ``r_diss`` (``{"r_diss", "r_diss_ref"}`` of :func:`_post`, or None)."""
     from ..validity import assess_scene
 
     v, T = np.asarray(wall["v"]), np.asarray(wall["T_w"])
     if model.nz:
         v, T = v[:, 1:-1], T[:, 1:-1]
     xi = v / np.sqrt(T)
-    return assess_scene(scene, prof, fields, wall_xi={"inner": xi[0], "outer": xi[1]})
+    return assess_scene(scene, prof, fields, wall_xi={"inner": xi[0], "outer": xi[1]},
+                        **(r_diss or {}))
 
 
 def _precompile(model, params):
@@ -546,7 +562,7 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
                              failure=_failure(model, params, sol, fn, cont))
     post = _post(model, params, sol.Y, sol.z)
     prof, fields, wall = post["profile"], post["fields"], post["wall"]
-    validity = _validity(scene, model, wall, prof, fields)
+    validity = _validity(scene, model, wall, prof, fields, post["r_diss"])
     summary["validity"] = validity.block
     summary["warnings"] = validity.warnings
     summary["balances"] = post["balances"]
@@ -592,7 +608,7 @@ def continuation(scene, key: str, values, progress: bool = True):
             Y, z = sol.Y, sol.z
             post = _post(model, params, sol.Y, sol.z)
             prof, fields = post["profile"], post["fields"]
-            validity = _validity(sc, model, post["wall"], prof, fields)
+            validity = _validity(sc, model, post["wall"], prof, fields, post["r_diss"])
         summary = dict(value=v, newton_iterations=int(sol.steps),
                        validity=None if validity is None else validity.block)
         if model.nz:
