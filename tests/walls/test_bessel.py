@@ -105,3 +105,20 @@ def test_wall_ratios_custom_jvp_vs_central_differences_and_grad():
     g = jax.jit(jax.grad(lambda q: jnp.sum(ratios(q)[0] - 0.3 * ratios(q)[1])))(p)
     np.testing.assert_allclose(np.asarray(g), np.asarray(tan[:, 0] - 0.3 * tan[:, 1]),
                                rtol=1e-12, atol=1e-15)
+
+
+def test_per_row_node_sums_equal_the_stacked_ones(monkeypatch):
+    """The node sums are reduced row by row (each node value computed once; the run-time
+    change of ``benchmarks/wall_quadrature.py``); the former stacked reduction, kept as that
+    benchmark's baseline, gives the same values and tangents up to the order of the sums."""
+    p = tuple(jnp.asarray(c) for c in CASES)
+    tan = tuple(jnp.full_like(x, 0.3 + 0.1 * i) for i, x in enumerate(p))
+
+    def run(stacked):
+        monkeypatch.setattr(_collision, "_STACKED_NODE_SUMS", stacked)  # read when traced
+        return jax.jit(lambda *q: _collision.friction_sums(*q, 32, tangents=tan))(*p)
+
+    per_row, stacked = run(False), run(True)
+    for a, b in zip(jax.tree.leaves(per_row), jax.tree.leaves(stacked)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-13,
+                                   atol=1e-15 * float(np.abs(np.asarray(b)).max()))
