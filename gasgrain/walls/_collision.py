@@ -283,8 +283,9 @@ def elementwise_jvp(fn, fn_jvp):
     output element must depend only on the same element of each input (true of the wall
     averages: one slip and parameter set per element). The rule computes the partial
     derivatives in all the inputs with a nonzero tangent in one vectorised pass (``vmap`` of
-    ``fn_jvp`` over one-hot tangents, the values batched along, so that primal and tangent
-    operations share shapes and kernels) and returns their contraction with the tangents. The
+    ``fn_jvp`` over one-hot tangents; the values computed once and shared by the directions,
+    or with ``_BATCH_VALUES`` batched along them) and returns their contraction with the
+    tangents. The
     tangent map is then a few multiply-adds, so reverse mode transposes only those, and every
     outer transformation (``jvp``, ``vjp``, ``linearize`` with many tangents) compiles the
     heavy graph once (compile time). Second derivatives differentiate ``fn_jvp``.
