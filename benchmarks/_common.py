@@ -189,6 +189,16 @@ def write_text_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def report(lines: Sequence[str], name: str, write: bool = True) -> str:
+    """Join ``lines`` into the report text, print it and, if ``write``, write it atomically
+    to ``benchmarks/results/<name>``; returns the text."""
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if write:
+        write_text_atomic(RESULTS_DIR / name, text)
+    return text
+
+
 def ensure_importable() -> None:
     """Put the repository root on ``sys.path`` (scripts run as ``python benchmarks/x.py``)."""
     if str(ROOT) not in sys.path:

@@ -27,8 +27,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (  # noqa: E402
-    RESULTS_DIR, best_of_interleaved, compile_aot, ensure_importable, machine_info,
-    machine_markdown, markdown_table, progress, write_text_atomic,
+    best_of_interleaved, compile_aot, ensure_importable, machine_info, machine_markdown,
+    markdown_table, progress, report,
 )
 
 ensure_importable()
@@ -175,10 +175,7 @@ def main(argv=None) -> int:
         lines += ["## Dense Newton baseline (jacfwd + LU)", "",
                   *markdown_table(["n", "dense [ms]", "structured [ms]", "dense / structured",
                                   "dense / structured (sequential sweeps)"], [dense_row]), ""]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if not a.no_write:
-        write_text_atomic(RESULTS_DIR / "block_solves.md", text)
+    report(lines, "block_solves.md", write=not a.no_write)
     return 0
 
 

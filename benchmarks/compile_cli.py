@@ -36,7 +36,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
-from _common import RESULTS_DIR, machine_info, machine_markdown, write_text_atomic  # noqa: E402
+from _common import machine_info, machine_markdown, report  # noqa: E402
 
 
 SOLVE_1D = ["solve", "microgravity-cell-1d", "--allow-packing"]  # Fig. 2 cell: nu at packing
@@ -135,10 +135,7 @@ def main() -> None:
         cells += [str(entries), "yes" if noted else "no", "yes" if warm_noted else "no"]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", *notes]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if not a.no_write:
-        write_text_atomic(RESULTS_DIR / "compile_cli.md", text)
+    report(lines, "compile_cli.md", write=not a.no_write)
 
 
 if __name__ == "__main__":

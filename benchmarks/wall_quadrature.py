@@ -35,8 +35,8 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (  # noqa: E402
-    RESULTS_DIR, best_of_interleaved, compile_aot, ensure_importable, machine_info,
-    machine_markdown, markdown_table, progress, write_text_atomic,
+    best_of_interleaved, compile_aot, ensure_importable, machine_info, machine_markdown,
+    markdown_table, progress, report,
 )
 
 ensure_importable()
@@ -159,10 +159,8 @@ def main(argv=None) -> int:
         f"- load average at the end: {tuple(round(x, 2) for x in os.getloadavg())}",
         f"- 2D cell `microgravity-cell` {a.cells} x {a.cells_z} and 1D cell "
         f"`microgravity-cell-1d` {a.cells} cells, `{' '.join(POINT)}`, float64, at the root", "",
-        "| program | stacked [ms] | per-row [ms] | speed-up | max abs difference / max abs "
-        "value |",
-        "| :--- | ---: | ---: | ---: | ---: |",
-        *["| " + " | ".join(str(c) for c in r) + " |" for r in rows], "",
+        *markdown_table(["program", "stacked [ms]", "per-row [ms]", "speed-up",
+                         "max abs difference / max abs value"], rows), "",
         "Compile time [s] (ahead of time, this process; JAX's persistent cache off):", "",
         *markdown_table(["program", "stacked", "per-row", "ratio"], crow), "",
         "`stacked`: the node sums of every row in one elementwise reduction and the partials "
@@ -171,10 +169,7 @@ def main(argv=None) -> int:
         "values agree to round-off (last column; the residuals are evaluated at the root, "
         "where they are themselves round-off).", "",
     ]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if not a.no_write:
-        write_text_atomic(RESULTS_DIR / "wall_quadrature.md", text)
+    report(lines, "wall_quadrature.md", write=not a.no_write)
     return 0
 
 
