@@ -246,20 +246,29 @@ class BlockTridiagonalInverse(eqx.Module):
         return x[..., 0] if squeeze else x
 
 
-def _factor_small(lower, diag, upper) -> BlockTridiagonalInverse:
-    if diag.shape[0] == 1:
-        zeros = jnp.zeros_like(diag)
-        return BlockTridiagonalInverse(inv=_small_inverse(diag[0])[None], G=zeros, lower=zeros)
+def _sweep(lower, diag, upper, factor, unroll=1):
+    r"""The block LU recurrence shared by both kinds of factors: the Schur complement
+    :math:`\hat D_i = D_i - L_{i-1} G_{i-1}` of each block, ``factor(hat_D_i, U_i) ->
+    (G_i, kept)`` with :math:`G_i = \hat D_i^{-1} U_i` (``U_{n-1} = 0``, so
+    :math:`G_{n-1} = 0`). Returns ``(kept stacked over the blocks, G)``."""
 
     def step(G_prev, inp):
         D_i, L_prev, U_i = inp
-        inv = _small_inverse(D_i - L_prev @ G_prev)
-        G_i = inv @ U_i
-        return G_i, (inv, G_i)
+        G_i, kept = factor(D_i - L_prev @ G_prev, U_i)
+        return G_i, (kept, G_i)
 
-    _, (inv, G) = jax.lax.scan(
+    _, (kept, G) = jax.lax.scan(
         step, jnp.zeros_like(diag[0]), (diag, _pad_front(lower), _pad_back(upper)),
-        unroll=min(FACTOR_UNROLL, diag.shape[0]))
+        unroll=min(unroll, diag.shape[0]))
+    return kept, G
+
+
+def _factor_small(lower, diag, upper) -> BlockTridiagonalInverse:
+    def factor(D, U):
+        inv = _small_inverse(D)
+        return inv @ U, inv
+
+    inv, G = _sweep(lower, diag, upper, factor, unroll=FACTOR_UNROLL)
     return BlockTridiagonalInverse(inv=inv, G=G, lower=_pad_back(lower))
 
 
@@ -292,20 +301,12 @@ def factor_block_tridiagonal(
     upper = jnp.asarray(upper, dtype)
     if diag.shape[-1] <= SMALL_BLOCK:
         return _factor_small(lower, diag, upper)
-    if diag.shape[0] == 1:
-        lu, piv = jsl.lu_factor(diag[0])
-        zeros = jnp.zeros_like(diag)
-        return BlockTridiagonalLU(lu=lu[None], piv=piv[None], G=zeros, lower=zeros)
 
-    def step(G_prev, inp):
-        D_i, L_prev, U_i = inp
-        lu, piv = jsl.lu_factor(D_i - L_prev @ G_prev)
-        G_i = jsl.lu_solve((lu, piv), U_i)
-        return G_i, (lu, piv, G_i)
+    def factor(D, U):
+        lu, piv = jsl.lu_factor(D)
+        return jsl.lu_solve((lu, piv), U), (lu, piv)
 
-    _, (lu, piv, G) = jax.lax.scan(
-        step, jnp.zeros_like(diag[0]), (diag, _pad_front(lower), _pad_back(upper))
-    )
+    (lu, piv), G = _sweep(lower, diag, upper, factor)
     return BlockTridiagonalLU(lu=lu, piv=piv, G=G, lower=_pad_back(lower))
 
 
