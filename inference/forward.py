@@ -71,9 +71,18 @@ def _successful(info) -> jnp.ndarray:
     return info.result == _solver.RESULTS.successful
 
 
+_SUCCESS_CODE = int(jax.tree.leaves(_solver.RESULTS.successful)[0])
+
+
+def _converged(sol) -> bool:
+    """``sol.result == RESULTS.successful`` on the host (no eager JAX operation: a sweep
+    member asks this several times)."""
+    return int(np.asarray(jax.tree.leaves(sol.result)[0])) == _SUCCESS_CODE
+
+
 def _robust(model, params):
     sol, _ = couette.solve_robust(model, params)
-    return sol.Y, sol.z, bool(_successful(sol))
+    return sol.Y, sol.z, _converged(sol)
 
 
 def _couette_newton(model):
@@ -254,6 +263,39 @@ def _newton_fn(model, backend):
     return jax.jit(run)
 
 
+@functools.lru_cache(maxsize=16)
+def _chord_fn(model, backend):
+    r"""Jitted corrector of a sweep member, ``(params, Ya, za, Yb, zb, lu, select) ->
+    (solution, took_a)``: the start is chosen as in :func:`_newton_fn`, then the chord
+    iteration with ``lu`` (the exact factorisation at the previous root), Anderson-accelerated
+    (:func:`gasgrain.solver.solve_chord`): one residual and one block solve per iteration, no
+    linearisation, to the Newton tolerance. It gives up early (stall or divergence) with its
+    best iterate, from which :func:`_newton_fn` then continues."""
+    fn, kw = backend.newton(model)
+
+    def run(params, Ya, za, Yb, zb, lu, select):
+        def norm(Y_, z_):
+            dY, dz = lu.solve(*fn(Y_, z_, params))
+            r = jnp.maximum(jnp.max(jnp.abs(dY)), jnp.max(jnp.abs(dz), initial=0.0))
+            return jnp.where(jnp.isfinite(r), r, jnp.inf)
+
+        took_a = jax.lax.cond(select, lambda: norm(Ya, za) <= norm(Yb, zb),
+                              lambda: jnp.asarray(True))
+        Y0, z0 = jnp.where(took_a, Ya, Yb), jnp.where(took_a, za, zb)
+        sol = _solver.solve_chord(fn, Y0, z0, params, lu, rtol=kw["rtol"], atol=kw["atol"],
+                                  max_steps=CHORD_MAX_STEPS, depth=CHORD_DEPTH,
+                                  pattern=kw.get("pattern"), max_refreshes=CHORD_REFRESHES)
+        return sol, took_a
+
+    return jax.jit(run)
+
+
+#: the sweep's chord corrector (:func:`_chord_fn`): iterations at most and Anderson depth
+CHORD_MAX_STEPS = 24
+CHORD_DEPTH = 4
+CHORD_REFRESHES = 2
+
+
 class _Root(NamedTuple):
     """A converged 2D member, as the next member of a sweep uses it: its unconstrained
     parameters ``u`` (flat, active ones), state, tangents ``dY, dz`` per unit of ``u`` and
@@ -279,9 +321,11 @@ def _flat_transforms(model, params) -> list[str]:
 
 def _unconstrained(model, params):
     r"""``(u, dp/du)`` of the flat active parameters (:mod:`inference.parameters`'
-    transforms: ``ln`` on (0, inf), ``logit`` on (0, 1)); numpy, on the host."""
+    transforms: ``ln`` on (0, inf), ``logit`` on (0, 1)); numpy, on the host (the
+    :func:`jax.flatten_util.ravel_pytree` order, without its eager device operations)."""
     diff, _ = eqx.partition(params, _active_spec(model, params))
-    p = np.asarray(ravel_pytree(diff)[0], dtype=float)
+    leaves = [np.ravel(np.asarray(x, dtype=float)) for x in jax.tree.leaves(diff)]
+    p = np.concatenate(leaves) if leaves else np.zeros(0)
     kind = np.array(_flat_transforms(model, params))
     log, logit = kind == "log", kind == "logit"
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -341,8 +385,9 @@ def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
 
 def _at_root(model, params, Y, z, ok, steps, column, backend):
     y, jac, dY, dz, lu = _root_fn(model, column, backend)(params, Y, z)
-    ok = ok and bool(jnp.all(jnp.isfinite(y)))
-    ev = _to_numpy(Evaluation(y, jac, Y, z, jnp.asarray(ok), jnp.asarray(steps)))
+    y = np.asarray(y)
+    ok = ok and bool(np.all(np.isfinite(y)))
+    ev = _to_numpy(Evaluation(y, jac, Y, z, np.asarray(ok), np.asarray(steps)))
     return ev, (_root_record(model, params, Y, z, dY, dz, lu) if ok else None)
 
 
@@ -358,14 +403,19 @@ def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=N
         # a Hermite predictor (three members on a line) is trusted without the comparison
         select = jnp.asarray(pred is not None and not how.get("hermite", False))
         t0 = time.perf_counter()
-        sol, took = _newton_fn(model, backend)(params, jnp.asarray(Ya), jnp.asarray(za),
-                                               jnp.asarray(prev.Y), jnp.asarray(prev.z),
-                                               prev.lu, jnp.asarray(False), select)
-        Y, z, ok, steps = sol.Y, sol.z, bool(_successful(sol)), int(sol.steps)
+        Ya, za = jnp.asarray(Ya), jnp.asarray(za)
+        chord, took = _chord_fn(model, backend)(params, Ya, za, prev.Y, prev.z, prev.lu,
+                                                select)
+        sol, chord_ok = chord, _converged(chord)
+        if not chord_ok:  # Newton-Krylov from the chord's best iterate or the start
+            sol, _ = _newton_fn(model, backend)(params, chord.Y, chord.z, Ya, za, prev.lu,
+                                                jnp.asarray(False), jnp.asarray(True))
+        Y, z, ok, steps = sol.Y, sol.z, _converged(sol), int(sol.steps)
         t1 = time.perf_counter()
         out = _at_root(model, params, Y, z, ok, steps, column, backend)
         hist = np.asarray(sol.residual_history)
-        LAST_SWEEP.append(dict(steps=steps, gmres=int(sol.linear_iterations),
+        LAST_SWEEP.append(dict(steps=steps, gmres=0 if chord_ok else int(sol.linear_iterations),
+                               chord=int(chord.steps), chord_ok=chord_ok,
                                history=hist[np.isfinite(hist)],
                                refreshes=int(sol.jacobian_refreshes), predictor=bool(took),
                                hermite=how.get("hermite", False), ok=ok, newton_s=t1 - t0,
@@ -378,7 +428,7 @@ def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=N
         Y0, z0 = jnp.asarray(Y0), jnp.asarray(z0)
         sol, _ = _newton_fn(model, backend)(params, Y0, z0, Y0, z0, _zero_lu(Y0, z0),
                                             jnp.asarray(True), jnp.asarray(False))
-        Y, z, ok, steps = sol.Y, sol.z, bool(_successful(sol)), int(sol.steps)
+        Y, z, ok, steps = sol.Y, sol.z, _converged(sol), int(sol.steps)
     return _at_root(model, params, Y, z, ok, steps, column, backend)
 
 
@@ -450,7 +500,7 @@ def _sweep(model, params_batch, n, column, backend, progress) -> Evaluation:
     LAST_SWEEP.clear()
     LAST_SWEEP_MEMBER_S.clear()
     for i in progress_bar(range(n), desc="warm-started solves", disable=not progress):
-        p = jax.tree.map(lambda a, i=i: jnp.asarray(a[i]), host)
+        p = jax.tree.map(lambda a, i=i: np.asarray(a[i]), host)  # host leaves: no eager ops
         ev, t0 = None, time.perf_counter()
         if prev is not None:
             ev, root = _evaluate_2d_full(model, p, None, None, column, backend, prev, prev2)

@@ -7,6 +7,7 @@ shape ``(k,)``; it never imports physics (STYLE §4.2).
 - ``structured_jacobian``: exact Jacobian by 3m coloured JVPs + k JVPs + k VJPs;
 - ``block_tridiagonal``: block-Thomas LU, bordered Schur-complement and transposed solves;
 - ``newton``: damped Newton (Armijo line search, boxes, optional pseudo-transient continuation);
+- ``anderson``: chord iteration with a given factorisation, Anderson-accelerated (sweeps);
 - ``implicit``: ``steady_state``, differentiable in forward and reverse mode via ``custom_jvp``.
 """
 
@@ -19,6 +20,7 @@ from .block_tridiagonal import (
     solve_bordered as solve_bordered,
 )
 from .implicit import implicit_root as implicit_root, steady_state as steady_state
+from .anderson import solve_chord as solve_chord
 from .newton import (
     RESULTS as RESULTS,
     NewtonSolution as NewtonSolution,
@@ -44,6 +46,7 @@ __all__ = [
     "factor_bordered",
     "implicit_root",
     "solve_bordered",
+    "solve_chord",
     "solve_structured",
     "steady_state",
     "structured_jacobian",

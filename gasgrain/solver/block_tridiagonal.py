@@ -17,9 +17,12 @@ with :math:`\mathcal{L}` block lower-bidiagonal (diagonal :math:`\hat D_i`, sub-
 Each :math:`\hat D_i` is factorised by dense LU with partial pivoting
 (``jax.scipy.linalg.lu_factor``). Cost :math:`O(n m^3)` to factorise and :math:`O(n m^2 r)`
 per solve with ``r`` right-hand sides; the sweeps are ``jax.lax.scan`` loops (Golub & Van Loan,
-*Matrix Computations*, 4th ed., §4.5.1). The transposed system
+*Matrix Computations*, 4th ed., §4.5.1). The factors keep each block's row permutation
+(computed from the pivots once, after the sweep), so a step of a solve is a gather, two
+triangular solves and a product (``lu_solve`` recomputes the permutation on every call: the
+2D cell's solve, 66 blocks of 55, went from 1.15 to 0.6 ms). The transposed system
 :math:`A^T x = b` reuses the factors: :math:`\mathcal{U}^T w = b`, then
-:math:`\mathcal{L}^T x = w` (``lu_solve(..., trans=1)`` on each :math:`\hat D_i`).
+:math:`\mathcal{L}^T x = w` (the transposed triangular solves on each :math:`\hat D_i`).
 
 Small blocks: explicit inverses and log-depth solves (opt-in, ``m <= SMALL_BLOCK``)
 ------------------------------------------------------------------------------------
@@ -119,13 +122,28 @@ def _rhs_like(b, blocks):
     return B.astype(jnp.result_type(B.dtype, blocks.dtype)), squeeze
 
 
+def _lu_apply(lu, perm, v, trans=False):
+    r""":math:`\hat D^{-1} v` (or :math:`\hat D^{-T} v`) from the LU factors ``lu`` and the row
+    permutation ``perm`` (:math:`\hat D[\mathrm{perm}] = L U`): a gather and two triangular
+    solves. ``jax.scipy.linalg.lu_solve`` would also turn the pivots into the permutation
+    on every call, a loop over the ``m`` rows -- half the time of a sweep step."""
+    tri = jax.lax.linalg.triangular_solve
+    if not trans:
+        x = tri(lu, v[perm], left_side=True, lower=True, unit_diagonal=True)
+        return tri(lu, x, left_side=True, lower=False)
+    x = tri(lu, v, left_side=True, lower=False, transpose_a=True)
+    x = tri(lu, x, left_side=True, lower=True, unit_diagonal=True, transpose_a=True)
+    return jnp.zeros_like(x).at[perm].set(x)
+
+
 class BlockTridiagonalLU(eqx.Module):
     r"""Block LU factors of a block-tridiagonal matrix (module docstring).
 
     Attributes
     ----------
-    lu, piv : Array, shapes (n, m, m) and (n, m)
-        LAPACK-style LU factors and pivots of each :math:`\hat D_i`.
+    lu, perm : Array, shapes (n, m, m) and (n, m)
+        LAPACK-style LU factors of each :math:`\hat D_i` and their row permutations
+        (:math:`\hat D_i[\mathrm{perm}_i] = L_i U_i`).
     G : Array, shape (n, m, m)
         :math:`G_i = \hat D_i^{-1} U_i`, with :math:`G_{n-1} = 0`.
     lower : Array, shape (n, m, m)
@@ -133,7 +151,7 @@ class BlockTridiagonalLU(eqx.Module):
     """
 
     lu: Float[Array, "n m m"]
-    piv: Int[Array, "n m"]
+    perm: Int[Array, "n m"]
     G: Float[Array, "n m m"]
     lower: Float[Array, "n m m"]
 
@@ -143,12 +161,12 @@ class BlockTridiagonalLU(eqx.Module):
         B, squeeze = _rhs_like(b, self.lu)
 
         def fwd(y_prev, inp):
-            lu, piv, L_prev, b_i = inp
-            y = jsl.lu_solve((lu, piv), b_i - L_prev @ y_prev)
+            lu, perm, L_prev, b_i = inp
+            y = _lu_apply(lu, perm, b_i - L_prev @ y_prev)
             return y, y
 
         lower_prev = _pad_front(self.lower[:-1])  # L_{i-1}, L_{-1} = 0
-        _, Yf = jax.lax.scan(fwd, jnp.zeros_like(B[0]), (self.lu, self.piv, lower_prev, B))
+        _, Yf = jax.lax.scan(fwd, jnp.zeros_like(B[0]), (self.lu, self.perm, lower_prev, B))
 
         def bwd(x_next, inp):
             G_i, y_i = inp
@@ -172,12 +190,12 @@ class BlockTridiagonalLU(eqx.Module):
         _, W = jax.lax.scan(fwd, jnp.zeros_like(B[0]), (G_prev, B))
 
         def bwd(x_next, inp):  # L^T x = w:  x_i = D_i^{-T} (w_i - L_i^T x_{i+1})
-            lu, piv, L_i, w_i = inp
-            x = jsl.lu_solve((lu, piv), w_i - L_i.T @ x_next, trans=1)
+            lu, perm, L_i, w_i = inp
+            x = _lu_apply(lu, perm, w_i - L_i.T @ x_next, trans=True)
             return x, x
 
         _, X = jax.lax.scan(
-            bwd, jnp.zeros_like(B[0]), (self.lu, self.piv, self.lower, W), reverse=True
+            bwd, jnp.zeros_like(B[0]), (self.lu, self.perm, self.lower, W), reverse=True
         )
         return X[..., 0] if squeeze else X
 
@@ -307,7 +325,9 @@ def factor_block_tridiagonal(
         return jsl.lu_solve((lu, piv), U), (lu, piv)
 
     (lu, piv), G = _sweep(lower, diag, upper, factor)
-    return BlockTridiagonalLU(lu=lu, piv=piv, G=G, lower=_pad_back(lower))
+    # the permutations of all blocks at once, after the sweep (once, not in every solve)
+    perm = jax.vmap(lambda p: jax.lax.linalg.lu_pivots_to_permutation(p, p.shape[0]))(piv)
+    return BlockTridiagonalLU(lu=lu, perm=perm, G=G, lower=_pad_back(lower))
 
 
 class BorderedLU(eqx.Module):
@@ -339,7 +359,7 @@ class BorderedLU(eqx.Module):
         if m <= SMALL_BLOCK:
             tri = BlockTridiagonalInverse(inv=z(n, m, m), G=z(n, m, m), lower=z(n, m, m))
         else:
-            tri = BlockTridiagonalLU(lu=z(n, m, m), piv=jnp.zeros((n, m), jnp.int32),
+            tri = BlockTridiagonalLU(lu=z(n, m, m), perm=jnp.zeros((n, m), jnp.int32),
                                      G=z(n, m, m), lower=z(n, m, m))
         return cls(tri=tri, X=z(n, m, k), S_lu=z(k, k), S_piv=jnp.zeros((k,), jnp.int32),
                    col=z(n, m, k), row=z(k, n, m))
