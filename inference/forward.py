@@ -339,11 +339,10 @@ def _zero_lu(Y, z):
     return _solver.BorderedLU.zeros(n, m, np.shape(z)[0], jnp.result_type(Y))
 
 
-def _root_record(model, params, Y, z, dY, dz, lu) -> _Root:
-    u, dpdu = _unconstrained(model, params)
+def _root_record(u_dpdu, Y, z, dY, dz, lu) -> _Root:
+    u, dpdu = u_dpdu
     dpdu = np.where(np.isfinite(dpdu), dpdu, 0.0)
-    return _Root(u, Y, z, np.asarray(dY) * dpdu[:, None, None], np.asarray(dz) * dpdu[:, None],
-                 lu)
+    return _Root(u, Y, z, dY * dpdu[:, None, None], dz * dpdu[:, None], lu)
 
 
 def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
@@ -383,41 +382,54 @@ def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
     return Y, z
 
 
-def _at_root(model, params, Y, z, ok, steps, column, backend):
+def _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu=None):
     y, jac, dY, dz, lu = _root_fn(model, column, backend)(params, Y, z)
-    y = np.asarray(y)
+    # one transfer for everything the host needs (the factors stay on the device)
+    y, jac, dY, dz, Y, z = jax.device_get((y, jac, dY, dz, Y, z))
     ok = ok and bool(np.all(np.isfinite(y)))
-    ev = _to_numpy(Evaluation(y, jac, Y, z, np.asarray(ok), np.asarray(steps)))
-    return ev, (_root_record(model, params, Y, z, dY, dz, lu) if ok else None)
+    ev = Evaluation(y, jac, Y, z, np.asarray(ok), np.asarray(steps))
+    if not ok:
+        return ev, None
+    if u_dpdu is None:
+        u_dpdu = _unconstrained(model, params)
+    return ev, _root_record(u_dpdu, Y, z, dY, dz, lu)
 
 
-def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=None):
+def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=None,
+                      host_params=None):
     """``(Evaluation, _Root or None)`` of a 2D cell: cold (robust solve) without a start,
     warm from ``(Y0, z0)``, or a continuation step from the sweep's last roots ``prev``,
-    ``prev2`` (predictor-corrector, module docstring)."""
+    ``prev2`` (predictor-corrector, module docstring). ``host_params``: the same parameters
+    as numpy leaves (their transforms are computed on the host)."""
+    u_dpdu = _unconstrained(model, params if host_params is None else host_params)
     if prev is not None:
-        u, _ = _unconstrained(model, params)
+        u = u_dpdu[0]
         how = {}
         pred = _predict(prev, prev2, u, how)
         Ya, za = (prev.Y, prev.z) if pred is None else pred
         # a Hermite predictor (three members on a line) is trusted without the comparison
-        select = jnp.asarray(pred is not None and not how.get("hermite", False))
+        select = np.asarray(pred is not None and not how.get("hermite", False))
         t0 = time.perf_counter()
-        Ya, za = jnp.asarray(Ya), jnp.asarray(za)
+        Ya, za = jax.device_put((Ya, za))
         chord, took = _chord_fn(model, backend)(params, Ya, za, prev.Y, prev.z, prev.lu,
                                                 select)
         sol, chord_ok = chord, _converged(chord)
         if not chord_ok:  # Newton-Krylov from the chord's best iterate or the start
             sol, _ = _newton_fn(model, backend)(params, chord.Y, chord.z, Ya, za, prev.lu,
-                                                jnp.asarray(False), jnp.asarray(True))
-        Y, z, ok, steps = sol.Y, sol.z, _converged(sol), int(sol.steps)
+                                                np.asarray(False), np.asarray(True))
+        ok = chord_ok or _converged(sol)
+        info = jax.device_get(dict(steps=sol.steps, its=sol.linear_iterations,
+                                   chord=chord.steps, hist=sol.residual_history,
+                                   refreshes=sol.jacobian_refreshes, took=took))
         t1 = time.perf_counter()
-        out = _at_root(model, params, Y, z, ok, steps, column, backend)
-        hist = np.asarray(sol.residual_history)
-        LAST_SWEEP.append(dict(steps=steps, gmres=0 if chord_ok else int(sol.linear_iterations),
-                               chord=int(chord.steps), chord_ok=chord_ok,
+        out = _at_root(model, params, sol.Y, sol.z, ok, int(info["steps"]), column, backend,
+                       u_dpdu)
+        hist = info["hist"]
+        LAST_SWEEP.append(dict(steps=int(info["steps"]),
+                               gmres=0 if chord_ok else int(info["its"]),
+                               chord=int(info["chord"]), chord_ok=chord_ok,
                                history=hist[np.isfinite(hist)],
-                               refreshes=int(sol.jacobian_refreshes), predictor=bool(took),
+                               refreshes=int(info["refreshes"]), predictor=bool(info["took"]),
                                hermite=how.get("hermite", False), ok=ok, newton_s=t1 - t0,
                                root_s=time.perf_counter() - t1))
         return out
@@ -429,7 +441,7 @@ def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=N
         sol, _ = _newton_fn(model, backend)(params, Y0, z0, Y0, z0, _zero_lu(Y0, z0),
                                             jnp.asarray(True), jnp.asarray(False))
         Y, z, ok, steps = sol.Y, sol.z, _converged(sol), int(sol.steps)
-    return _at_root(model, params, Y, z, ok, steps, column, backend)
+    return _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu)
 
 
 def _evaluate_2d(model, params, Y0, z0, column, backend) -> Evaluation:
@@ -500,12 +512,15 @@ def _sweep(model, params_batch, n, column, backend, progress) -> Evaluation:
     LAST_SWEEP.clear()
     LAST_SWEEP_MEMBER_S.clear()
     for i in progress_bar(range(n), desc="warm-started solves", disable=not progress):
-        p = jax.tree.map(lambda a, i=i: np.asarray(a[i]), host)  # host leaves: no eager ops
         ev, t0 = None, time.perf_counter()
+        ph = jax.tree.map(lambda a, i=i: np.asarray(a[i]), host)  # host leaves: no eager ops
+        p = jax.device_put(ph)  # one transfer for the member's jitted calls
         if prev is not None:
-            ev, root = _evaluate_2d_full(model, p, None, None, column, backend, prev, prev2)
+            ev, root = _evaluate_2d_full(model, p, None, None, column, backend, prev, prev2,
+                                         host_params=ph)
         if ev is None or not bool(ev.ok):
-            ev, root = _evaluate_2d_full(model, p, None, None, column, backend)
+            ev, root = _evaluate_2d_full(model, p, None, None, column, backend,
+                                         host_params=ph)
         if root is not None:
             prev, prev2 = root, prev
         LAST_SWEEP_MEMBER_S.append(time.perf_counter() - t0)

@@ -96,7 +96,9 @@ def _solve(fn, Y0, z0, args, lu, opts, max_steps, depth, pattern, max_refreshes)
         else:  # the plain chord iteration
             x_new = x + r
         F_new, f_new = residual(x_new)
-        r_new = step(c["lu"], F_new)
+        done = f_new <= ftol
+        # the next chord step, not needed once converged
+        r_new = jax.lax.cond(done, lambda: jnp.zeros_like(r), lambda: step(c["lu"], F_new))
         k = c["k"] + 1
         if depth:
             dX = jnp.concatenate([dX[:, 1:], (x_new - x)[:, None]], axis=1)
@@ -105,7 +107,6 @@ def _solve(fn, Y0, z0, args, lu, opts, max_steps, depth, pattern, max_refreshes)
         bk = jnp.where(f_new < opts["stall_ratio"] * c["bf"], k, c["bk"])
         bx, bF = jnp.where(better, x_new, c["bx"]), jnp.where(better, F_new, c["bF"])
         bf = jnp.where(better, f_new, c["bf"])
-        done = f_new <= ftol
         # slow contraction: the factorisation no longer pays; refactorise at the best
         # iterate and restart the history from there (Shamanskii's lagged Jacobian)
         slow = (~done) & (f_new > opts["refresh_ratio"] * c["f"])
