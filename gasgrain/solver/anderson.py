@@ -10,7 +10,8 @@ root (:func:`~gasgrain.solver.block_tridiagonal.factor_bordered`), the chord map
 is a contraction with rate :math:`\|I - M^{-1}J\|` (Kelley 1995, *Iterative Methods for
 Linear and Nonlinear Equations*, SIAM, §5.4: the chord method). Anderson acceleration of
 depth ``d`` (Anderson 1965, J. ACM 12, 547; type II in the form of Walker & Ni 2011, SIAM J.
-Numer. Anal. 49, 1715, Eq. 2.1 ff.) mixes the last ``d`` iterates: with the residuals of the
+Numer. Anal. 49, 1715, Eq. 2.1 ff.; the least-squares problem by regularised normal
+equations, :func:`_mixing_weights`) mixes the last ``d`` iterates: with the residuals of the
 fixed-point map :math:`r_k = g(x_k) - x_k = -M^{-1}F(x_k)` and the differences
 :math:`\Delta X = [x_{j+1} - x_j]`, :math:`\Delta R = [r_{j+1} - r_j]` over the last ``d``
 steps,
@@ -53,6 +54,22 @@ from .structured_jacobian import BlockPattern, structured_jacobian
 __all__ = ["solve_chord"]
 
 
+def _mixing_weights(dR, r):
+    r""":math:`\arg\min_\gamma \|r - \Delta R\,\gamma\|_2` by the normal equations of the
+    ``d`` columns, equilibrated (unit diagonal) and with a relative Tikhonov term of 1e-10:
+    a ``d x d`` solve instead of an SVD of the tall ``N x d`` matrix (a fifth of the cost of an
+    iteration). Columns not filled yet (zero) get zero weight; nearly dependent ones a
+    bounded weight (the regularisation: it squares the condition number that an SVD would
+    see, so a nearly collinear history gives a poorer mixing step, which the stall and
+    divergence tests of :func:`solve_chord` then catch)."""
+    A = dR.T @ dR
+    b = dR.T @ r
+    d = jnp.sqrt(jnp.diagonal(A))
+    s = jnp.where(d > 0, 1.0 / jnp.where(d > 0, d, 1.0), 0.0)
+    As = A * s[:, None] * s[None, :] + 1e-10 * jnp.eye(A.shape[0], dtype=A.dtype)
+    return s * jnp.linalg.solve(As, s * b)
+
+
 @filter_jit
 def _solve(fn, Y0, z0, args, lu, opts, max_steps, depth, pattern, max_refreshes):
     fn = trace_once(fn)
@@ -90,8 +107,7 @@ def _solve(fn, Y0, z0, args, lu, opts, max_steps, depth, pattern, max_refreshes)
     def body(c):
         x, r, dX, dR = c["x"], c["r"], c["dX"], c["dR"]
         if depth:
-            # least squares on the available columns (zero columns: zero weight, min-norm)
-            gamma = jnp.linalg.lstsq(dR, r)[0]
+            gamma = _mixing_weights(dR, r)
             x_new = x + r - (dX + dR) @ gamma
         else:  # the plain chord iteration
             x_new = x + r
