@@ -59,6 +59,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from gasgrain import compilation
 from gasgrain import solver as _solver
 from gasgrain.progress import progress_bar
 from gasgrain.scenes import couette
@@ -180,7 +181,7 @@ def _make_core(model, column, backend, warm):
 
 @functools.lru_cache(maxsize=16)
 def _warm_fn(model, column, backend):
-    return jax.jit(_make_core(model, column, backend, warm=True))
+    return compilation.jit(_make_core(model, column, backend, warm=True))
 
 
 def _solve_columns(lu, b_loc, b_glob):
@@ -235,7 +236,7 @@ def _root_fn(model, column, backend):
         jac = jax.vmap(unravel, in_axes=1)(dy)
         return y, jac, dY, dz, lu
 
-    return jax.jit(run)
+    return compilation.jit(run)
 
 
 @functools.lru_cache(maxsize=16)
@@ -266,7 +267,7 @@ def _newton_fn(model, backend):
                                        refresh_first=refresh)
         return sol, took_a
 
-    return jax.jit(run)
+    return compilation.jit(run)
 
 
 @functools.lru_cache(maxsize=16)
@@ -293,7 +294,7 @@ def _chord_fn(model, backend):
                                   pattern=kw.get("pattern"), max_refreshes=CHORD_REFRESHES)
         return sol, took_a
 
-    return jax.jit(run)
+    return compilation.jit(run)
 
 
 #: the sweep's chord corrector (:func:`_chord_fn`): iterations at most and Anderson depth
@@ -466,7 +467,7 @@ LAST_SWEEP_MEMBER_S: list = []
 @functools.lru_cache(maxsize=16)
 def _cold_fn(model, column, backend, chunk):
     core = _make_core(model, column, backend, warm=False)
-    return jax.jit(jax.vmap(lambda p: core(p, None, None)))
+    return compilation.jit(jax.vmap(lambda p: core(p, None, None)))
 
 
 def cold_chunk(chunk: int = 8) -> int:

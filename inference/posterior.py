@@ -72,6 +72,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from gasgrain import compilation
 from gasgrain.progress import progress_bar
 from gasgrain.scenes import couette
 
@@ -345,7 +346,7 @@ def _programs(ld: LogDensity, algorithm: str, max_doublings: int, target: float,
             # strong types, so a state passed back in never retraces on weak_type
             return jax.tree.map(lambda a: jax.lax.convert_element_type(a, a.dtype), out)
 
-        return jax.jit(jax.shard_map(local, mesh=mesh, in_specs=(sh,) * n_sharded +
+        return compilation.jit(jax.shard_map(local, mesh=mesh, in_specs=(sh,) * n_sharded +
                                      (rep,) * n_rep, out_specs=sh, check_vma=False))
 
     return (mesh, over_chains(new_one, 5, 0), over_chains(anchor_one, 2, 2),
@@ -759,12 +760,12 @@ def _profile_batch(ld: LogDensity):
         y = ld.backend.observables(ld.model, ld.params_at(params, theta), Y, z)[ld.column]
         return y, ok
 
-    return jax.jit(lambda th, params, Y0, z0: jax.lax.map(lambda t: one(t, params, Y0, z0), th))
+    return compilation.jit(lambda th, params, Y0, z0: jax.lax.map(lambda t: one(t, params, Y0, z0), th))
 
 
 @functools.lru_cache(maxsize=8)
 def _observed(ld: LogDensity):
-    return jax.jit(lambda params, Y, z: ld.backend.observables(ld.model, params, Y, z)[ld.column])
+    return compilation.jit(lambda params, Y, z: ld.backend.observables(ld.model, params, Y, z)[ld.column])
 
 
 def _profiles_2d(ld: LogDensity, th, params, Y0, z0):

@@ -79,7 +79,8 @@ def test_sensitivities_agree_with_central_differences(cell):
 def test_sweep_continuation_equals_cold_evaluations(cell):
     """A Stokes sweep (predictor-corrector along ln St) reaches the same roots, profiles and
     Jacobians as independent cold evaluations; the Hermite predictor is the start of every
-    member after the second and no corrector has to refresh its preconditioner."""
+    member after the second, and the chord corrector (no Newton-Krylov fallback) converges
+    without refactorising."""
     _, model, params = cell
     members = [set_values(params, ("stokes",), np.array([s])) for s in (200.0, 120.0, 70.0,
                                                                         40.0)]
@@ -87,6 +88,7 @@ def test_sweep_continuation_equals_cold_evaluations(cell):
     stats = list(forward.LAST_SWEEP)
     assert sw.ok.all() and len(stats) == 3
     assert all(s["ok"] and s["predictor"] and s["refreshes"] == 0 for s in stats[1:]), stats
+    assert all(s["chord_ok"] and s["gmres"] == 0 and s["chord"] >= 1 for s in stats), stats
     for k, p in enumerate(members):
         cold = forward.evaluate(model, p)
         assert cold.ok
