@@ -28,7 +28,9 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import ensure_importable, machine_info, machine_markdown, markdown_table, report  # noqa: E402,E501
+from _common import (  # noqa: E402
+    ensure_importable, machine_info, machine_markdown, markdown_table, report,
+)
 
 ensure_importable()
 

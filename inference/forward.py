@@ -20,25 +20,25 @@ Two compiled programs per model (cached on ``CouetteModel.key``):
   the fits' iterations and the continuation that repairs batch members whose cold solve failed.
 
 A 2D cell compiles instead one Newton-Krylov program (warm starts, :func:`_newton_fn`), the
-sweep's corrector (:func:`_chord_fn`, on first use) and one program at the root (:func:`_root_fn`: the Jacobian assembly, its factorisation, the tangent
-solves of all parameters as one multi-column solve, and the observed column's Jacobian); a
-cold 2D solve is :func:`gasgrain.scenes.couette.solve_robust`. A 2D *sweep*
-(:func:`evaluate_batch`) runs each member as a predictor-corrector continuation step
-(Allgower & Georg 2003, *Introduction to Numerical Continuation Methods*, SIAM, §2.2-2.3):
-the predictor is the tangent at the previous root, :math:`Y_k \approx Y_{k-1} +
-(\partial Y/\partial\vartheta)\,\Delta\vartheta` in the fits' unconstrained coordinates
-:math:`\vartheta` (``ln St``, ``logit e``, ...; the tangents are the implicit derivatives the
-Jacobian of the previous member already computed), made cubic (Hermite, with the tangents
-at both previous roots) when the last three members lie on one straight line in
-:math:`\vartheta`. The corrector (:func:`_chord_fn`) is the chord iteration with the exact
-factorisation at the previous root, Anderson-accelerated
+sweep's corrector (:func:`_chord_fn`, on first use) and one program at the root
+(:func:`_root_fn`: the Jacobian assembly, its factorisation, the tangent solves of all
+parameters as one multi-column solve, and the observed column's Jacobian); a cold 2D solve is
+:func:`gasgrain.scenes.couette.solve_robust`. A 2D *sweep* (:func:`evaluate_batch`) runs each
+member as a predictor-corrector continuation step (Allgower & Georg 2003, *Introduction to
+Numerical Continuation Methods*, SIAM, §2.2-2.3): the predictor is the tangent at the previous
+root, :math:`Y_k \approx Y_{k-1} + (\partial Y/\partial\vartheta)\,\Delta\vartheta` in the
+fits' unconstrained coordinates :math:`\vartheta` (``ln St``, ``logit e``, ...; the tangents
+are the implicit derivatives the Jacobian of the previous member already computed), made cubic
+(Hermite, with the tangents at both previous roots) when the last three members lie on one
+straight line in :math:`\vartheta`. The corrector (:func:`_chord_fn`) is the chord iteration
+with the exact factorisation at the previous root, Anderson-accelerated
 (:func:`gasgrain.solver.solve_chord`): one residual and one block solve per iteration, no
 linearisation and no Jacobian-vector products, which near the root costs about half of a
 Newton-Krylov step for the same reduction; it refactorises (at most twice) when an iteration
-reduces the residual by less than 0.3, and if it still stalls, Newton-Krylov preconditioned
-by the same factorisation (:func:`_newton_fn`) continues from its best iterate. It starts
-from the predictor (first order: from whichever of predictor and previous root is nearer the
-root by one chord step with that factorisation).
+reduces the residual by less than 0.3, and if it still stalls, Newton-Krylov preconditioned by
+the same factorisation (:func:`_newton_fn`) continues from its best iterate. It starts from the
+predictor (first order: from whichever of predictor and previous root is nearer the root by one
+chord step with that factorisation).
 
 The physics backend (steady solve with info, observed profile) is a :class:`Backend`; the
 default one serves both dimensions (:func:`gasgrain.scenes.couette.profile` gives the

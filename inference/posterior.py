@@ -760,12 +760,14 @@ def _profile_batch(ld: LogDensity):
         y = ld.backend.observables(ld.model, ld.params_at(params, theta), Y, z)[ld.column]
         return y, ok
 
-    return compilation.jit(lambda th, params, Y0, z0: jax.lax.map(lambda t: one(t, params, Y0, z0), th))
+    return compilation.jit(
+        lambda th, params, Y0, z0: jax.lax.map(lambda t: one(t, params, Y0, z0), th))
 
 
 @functools.lru_cache(maxsize=8)
 def _observed(ld: LogDensity):
-    return compilation.jit(lambda params, Y, z: ld.backend.observables(ld.model, params, Y, z)[ld.column])
+    return compilation.jit(
+        lambda params, Y, z: ld.backend.observables(ld.model, params, Y, z)[ld.column])
 
 
 def _profiles_2d(ld: LogDensity, th, params, Y0, z0):

@@ -7,10 +7,10 @@ root (:func:`~gasgrain.solver.block_tridiagonal.factor_bordered`), the chord map
 .. math::
     g(x) = x - M^{-1} F(x)
 
-is a contraction with rate :math:`\|I - M^{-1}J\|` (Kelley 1995, *Iterative Methods for
-Linear and Nonlinear Equations*, SIAM, §5.4: the chord method). Anderson acceleration of
-depth ``d`` (Anderson 1965, J. ACM 12, 547; type II in the form of Walker & Ni 2011, SIAM J.
-Numer. Anal. 49, 1715, Eq. 2.1 ff.; the least-squares problem by regularised normal
+is a contraction with rate :math:`\|I - M^{-1}J\|` near the root (the chord method; Kelley
+1995, *Iterative Methods for Linear and Nonlinear Equations*, SIAM, ch. 5). Anderson
+acceleration of depth ``d`` (Anderson 1965, J. ACM 12, 547; the "type II" form of Walker & Ni
+2011, SIAM J. Numer. Anal. 49, 1715, §2; the least-squares problem by regularised normal
 equations, :func:`_mixing_weights`) mixes the last ``d`` iterates: with the residuals of the
 fixed-point map :math:`r_k = g(x_k) - x_k = -M^{-1}F(x_k)` and the differences
 :math:`\Delta X = [x_{j+1} - x_j]`, :math:`\Delta R = [r_{j+1} - r_j]` over the last ``d``
@@ -20,13 +20,16 @@ steps,
     \gamma_k = \arg\min_\gamma \|r_k - \Delta R\,\gamma\|_2,\qquad
     x_{k+1} = x_k + r_k - (\Delta X + \Delta R)\,\gamma_k .
 
-On a linear problem this is GMRES on the preconditioned system in exact arithmetic (Walker &
-Ni 2011, Theorem 2.2), so it needs no Jacobian-vector product and no linearisation: each
-iteration costs one residual and one solve with ``M``. Newton-Krylov (:mod:`.newton`) does a
-``jax.linearize`` (a residual and its partials) per step and a JVP per Krylov iteration
-instead, which near the root costs several times more for the same reduction. Far from the
-root, or with a poor ``M``, the iteration stalls; :func:`solve_chord` then stops early with
-its best iterate and the caller falls back to Newton.
+On a linear problem, without truncation of the history, this is equivalent to GMRES on the
+preconditioned system (Walker & Ni 2011, §2), yet it needs no Jacobian-vector product and no
+linearisation: each iteration costs one residual and one solve with ``M``. Newton-Krylov
+(:mod:`.newton`) does a ``jax.linearize`` (a residual and its partials) per step and a JVP per
+Krylov iteration; on the 2D cell's sweeps the chord iterations to the tolerance cost about half
+of the Newton-Krylov steps from the same start (``benchmarks/results/inference_2d.md``). Far
+from the root, or with a poor ``M``, the iteration contracts slowly: with ``max_refreshes``
+it then replaces ``M`` by the exact Jacobian at its best iterate (a lagged Jacobian, as in
+Shamanskii's method, Kelley 1995, ch. 5); if that does not help either it stops early with its
+best iterate, from which the caller falls back to Newton.
 
 Stopping (the scaled max-norm test of :mod:`.newton`): converged when
 :math:`\|F\|_\infty \le \mathrm{atol} + \mathrm{rtol}\,\|F(x_0)\|_\infty`; given up when the

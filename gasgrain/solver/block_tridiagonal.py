@@ -20,7 +20,7 @@ per solve with ``r`` right-hand sides; the sweeps are ``jax.lax.scan`` loops (Go
 *Matrix Computations*, 4th ed., §4.5.1). The factors keep each block's row permutation
 (computed from the pivots once, after the sweep), so a step of a solve is a gather, two
 triangular solves and a product (``lu_solve`` recomputes the permutation on every call: the
-2D cell's solve, 66 blocks of 55, went from 1.15 to 0.6 ms). The transposed system
+2D cell's solve, 66 blocks of 55, went from 1.15 to 0.8 ms). The transposed system
 :math:`A^T x = b` reuses the factors: :math:`\mathcal{U}^T w = b`, then
 :math:`\mathcal{L}^T x = w` (the transposed triangular solves on each :math:`\hat D_i`).
 
