@@ -97,6 +97,27 @@ def test_sweep_continuation_equals_cold_evaluations(cell):
             np.testing.assert_allclose(a[k], b, rtol=1e-6, atol=1e-8 * np.abs(b).max())
 
 
+def test_sweep_falls_back_to_newton_krylov_when_the_chord_gives_up(cell, monkeypatch):
+    """A chord corrector allowed one iteration and no refactorisation gives up on the members
+    it cannot finish; Newton-Krylov continues from its best iterate and reaches the root of a
+    cold evaluation."""
+    _, model, params = cell
+    monkeypatch.setattr(forward, "CHORD_MAX_STEPS", 1)
+    monkeypatch.setattr(forward, "CHORD_REFRESHES", 0)
+    forward._chord_fn.cache_clear()  # the limits are read when the program is traced
+    try:
+        members = [set_values(params, ("stokes",), np.array([s])) for s in (200.0, 120.0, 70.0)]
+        sw = forward.evaluate_batch(model, stack_params(members), progress=False)
+        stats = list(forward.LAST_SWEEP)
+    finally:
+        forward._chord_fn.cache_clear()
+    assert sw.ok.all()
+    fell_back = [s for s in stats if not s["chord_ok"]]
+    assert fell_back and all(s["ok"] and s["gmres"] > 0 and s["chord"] == 1 for s in fell_back)
+    cold = forward.evaluate(model, members[-1])
+    np.testing.assert_allclose(sw.y[-1], cold.y, rtol=0, atol=1e-8)
+
+
 def test_sweep_newton_options_are_the_drivers(cell):
     """The sweep's corrector solves with the driver's settings (tolerance floor, pseudo-time
     mask, Krylov, block pattern), only with the warm pseudo time step."""
