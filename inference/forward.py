@@ -239,30 +239,33 @@ def _root_fn(model, column, backend):
     return compilation.jit(run)
 
 
-@functools.lru_cache(maxsize=16)
-def _newton_fn(model, backend):
-    r"""Jitted warm Newton-Krylov solve of a 2D cell, ``(params, Ya, za, Yb, zb, lu, refresh)
-    select) -> (solution, took_a)``: it starts from ``(Ya, za)`` (a predictor) or, if
-    ``select``, from ``(Yb, zb)`` (the previous root) when that is nearer the root by the
-    chord-Newton estimate
+def _choose_start(fn, params, Ya, za, Yb, zb, lu, select):
+    r"""``(Y0, z0, took_a)``: ``(Ya, za)`` (a predictor) or, if ``select``, ``(Yb, zb)`` (the
+    previous root) when that is nearer the root by the chord-Newton estimate
     :math:`\|\tilde J^{-1} F\|_\infty` with ``lu`` as :math:`\tilde J` (a non-finite one
     loses; the residual itself is a poor judge: one stiff row near a wall can dominate it
-    while the state is ten times closer), preconditioned by ``lu`` until the solver's refresh
-    rules replace it (``refresh``: assemble at the start instead). One program for every warm
-    start of the model."""
+    while the state is ten times closer). Traced inside the correctors' programs."""
+
+    def norm(Y_, z_):
+        dY, dz = lu.solve(*fn(Y_, z_, params))
+        r = jnp.maximum(jnp.max(jnp.abs(dY)), jnp.max(jnp.abs(dz), initial=0.0))
+        return jnp.where(jnp.isfinite(r), r, jnp.inf)
+
+    took_a = jax.lax.cond(select, lambda: norm(Ya, za) <= norm(Yb, zb),
+                          lambda: jnp.asarray(True))
+    return jnp.where(took_a, Ya, Yb), jnp.where(took_a, za, zb), took_a
+
+
+@functools.lru_cache(maxsize=16)
+def _newton_fn(model, backend):
+    r"""Jitted warm Newton-Krylov solve of a 2D cell, ``(params, Ya, za, Yb, zb, lu, refresh,
+    select) -> (solution, took_a)``: it starts from the choice of :func:`_choose_start`,
+    preconditioned by ``lu`` until the solver's refresh rules replace it (``refresh``:
+    assemble at the start instead). One program for every warm start of the model."""
     fn, kw = backend.newton(model)
 
     def run(params, Ya, za, Yb, zb, lu, refresh, select):
-        def norm(Y_, z_):
-            dY, dz = lu.solve(*fn(Y_, z_, params))
-            r = jnp.maximum(jnp.max(jnp.abs(dY)), jnp.max(jnp.abs(dz), initial=0.0))
-            return jnp.where(jnp.isfinite(r), r, jnp.inf)
-
-        def choose():
-            return norm(Ya, za) <= norm(Yb, zb)
-
-        took_a = jax.lax.cond(select, choose, lambda: jnp.asarray(True))
-        Y0, z0 = jnp.where(took_a, Ya, Yb), jnp.where(took_a, za, zb)
+        Y0, z0, took_a = _choose_start(fn, params, Ya, za, Yb, zb, lu, select)
         sol = _solver.solve_structured(fn, Y0, z0, params, **kw, preconditioner=lu,
                                        refresh_first=refresh)
         return sol, took_a
@@ -273,22 +276,15 @@ def _newton_fn(model, backend):
 @functools.lru_cache(maxsize=16)
 def _chord_fn(model, backend):
     r"""Jitted corrector of a sweep member, ``(params, Ya, za, Yb, zb, lu, select) ->
-    (solution, took_a)``: the start is chosen as in :func:`_newton_fn`, then the chord
-    iteration with ``lu`` (the exact factorisation at the previous root), Anderson-accelerated
+    (solution, took_a)``: the start of :func:`_choose_start`, then the chord iteration with
+    ``lu`` (the exact factorisation at the previous root), Anderson-accelerated
     (:func:`gasgrain.solver.solve_chord`): one residual and one block solve per iteration, no
     linearisation, to the Newton tolerance. It gives up early (stall or divergence) with its
     best iterate, from which :func:`_newton_fn` then continues."""
     fn, kw = backend.newton(model)
 
     def run(params, Ya, za, Yb, zb, lu, select):
-        def norm(Y_, z_):
-            dY, dz = lu.solve(*fn(Y_, z_, params))
-            r = jnp.maximum(jnp.max(jnp.abs(dY)), jnp.max(jnp.abs(dz), initial=0.0))
-            return jnp.where(jnp.isfinite(r), r, jnp.inf)
-
-        took_a = jax.lax.cond(select, lambda: norm(Ya, za) <= norm(Yb, zb),
-                              lambda: jnp.asarray(True))
-        Y0, z0 = jnp.where(took_a, Ya, Yb), jnp.where(took_a, za, zb)
+        Y0, z0, took_a = _choose_start(fn, params, Ya, za, Yb, zb, lu, select)
         sol = _solver.solve_chord(fn, Y0, z0, params, lu, rtol=kw["rtol"], atol=kw["atol"],
                                   max_steps=CHORD_MAX_STEPS, depth=CHORD_DEPTH,
                                   pattern=kw.get("pattern"), max_refreshes=CHORD_REFRESHES)

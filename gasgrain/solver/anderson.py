@@ -61,10 +61,10 @@ def _mixing_weights(dR, r):
     r""":math:`\arg\min_\gamma \|r - \Delta R\,\gamma\|_2` by the normal equations of the
     ``d`` columns, equilibrated (unit diagonal) and with a relative Tikhonov term of 1e-10:
     a ``d x d`` solve instead of an SVD of the tall ``N x d`` matrix (which took 0.13 ms of an
-    iteration's 2.3 ms on the 2D cell, 64 x 16). Columns not filled yet (zero) get zero weight; nearly dependent ones a
-    bounded weight (the regularisation: it squares the condition number that an SVD would
-    see, so a nearly collinear history gives a poorer mixing step, which the stall and
-    divergence tests of :func:`solve_chord` then catch)."""
+    iteration's 2.3 ms on the 2D cell, 64 x 16). Columns not filled yet (zero) get zero
+    weight; nearly dependent ones a bounded weight (the regularisation: the normal equations
+    square the condition number that an SVD would see, so a nearly collinear history gives a
+    poorer mixing step, which the stall and divergence tests of :func:`solve_chord` catch)."""
     A = dR.T @ dR
     b = dR.T @ r
     d = jnp.sqrt(jnp.diagonal(A))
@@ -100,7 +100,7 @@ def _solve(fn, Y0, z0, args, lu, opts, max_steps, depth, pattern, max_refreshes)
     ftol = opts["atol"] + opts["rtol"] * f0
     history = jnp.full((max_steps + 1,), jnp.nan, dtype).at[0].set(f0)
     zeros = jnp.zeros((x0.shape[0], depth), dtype)
-    init = dict(x=x0, F=F0, r=step(lu, F0), dX=zeros, dR=zeros, lu=lu, k=jnp.array(0),
+    init = dict(x=x0, r=step(lu, F0), dX=zeros, dR=zeros, lu=lu, k=jnp.array(0),
                 nref=jnp.array(0), bx=x0, bF=F0, bf=f0, bk=jnp.array(0), f=f0,
                 history=history, done=f0 <= ftol, failed=~jnp.isfinite(f0))
 
@@ -134,21 +134,20 @@ def _solve(fn, Y0, z0, args, lu, opts, max_steps, depth, pattern, max_refreshes)
         def refactor(_):
             Yb, zb = split(bx)
             lu_new = factor_bordered(structured_jacobian(fn, Yb, zb, args, pattern))
-            return (lu_new, bx, bF, bf, step(lu_new, bF), zeros, zeros)
+            return (lu_new, bx, bf, step(lu_new, bF), zeros, zeros)
 
         def keep(_):
-            return (c["lu"], x_new, F_new, f_new, r_new, dX, dR)
+            return (c["lu"], x_new, f_new, r_new, dX, dR)
 
         if max_refreshes:  # otherwise no assembly is traced
-            lu, x_new, F_new, f_new, r_new, dX, dR = jax.lax.cond(refresh, refactor, keep,
-                                                                  None)
+            lu, x_new, f_new, r_new, dX, dR = jax.lax.cond(refresh, refactor, keep, None)
         else:
-            lu, x_new, F_new, f_new, r_new, dX, dR = keep(None)
+            lu, x_new, f_new, r_new, dX, dR = keep(None)
         bk = jnp.where(refresh, k, bk)
         failed = (~done) & (~refresh) & (
             (~jnp.isfinite(f_new)) | (f_new > opts["diverge"] * bf)
             | (k - bk >= opts["patience"]))
-        return dict(x=x_new, F=F_new, r=r_new, dX=dX, dR=dR, lu=lu, k=k,
+        return dict(x=x_new, r=r_new, dX=dX, dR=dR, lu=lu, k=k,
                     nref=c["nref"] + refresh.astype(jnp.int32), bx=bx, bF=bF, bf=bf, bk=bk,
                     f=f_new, history=c["history"].at[k].set(f_new), done=done, failed=failed)
 
