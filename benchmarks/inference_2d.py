@@ -19,8 +19,8 @@ Measured in ONE run on one machine, after compilation (compile times reported ap
    cell fails (its 1D guess does not converge and the Stokes continuation takes minutes), so
    both sides compare the same 16 converged members. Each side's time is the sum over the
    members of each member's best of ``--repeats`` (the sweep repeated whole, each member's
-   time taken inside it; so load spikes inflate neither side); the best whole sweep is
-   reported too.
+   time taken inside it; so load spikes inflate neither side), the two sides alternating
+   round by round; the best whole sweep is reported too.
 
 Default grid 64 x 16 (``--cells``, ``--cells-z``), scene ``microgravity-cell`` (P1 Fig. 2
 cell, St = 50) with the Torquato g0 at nu_mean = 0.3 (converges from cold at every St of the
@@ -119,20 +119,22 @@ def main(argv=None) -> int:
     batch = stack_params(members)
     sw = forward.evaluate_batch(model, batch, progress=False)
     t_sweep_whole, t_sweep_members = np.inf, np.full(n_sweep, np.inf)
+    t_members = np.full(n_sweep, np.inf)
+    cold = [None] * n_sweep
+    # the two sides alternate, one whole sweep and then the 16 cold evaluations per round, so
+    # a slow phase of the shared machine (timings here drift by up to 40 % within a minute)
+    # falls on both sides alike
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         sw = forward.evaluate_batch(model, batch, progress=False)
         t_sweep_whole = min(t_sweep_whole, time.perf_counter() - t0)
         t_sweep_members = np.minimum(t_sweep_members, forward.LAST_SWEEP_MEMBER_S)
-    t_sweep = float(t_sweep_members.sum())
-    stats = list(forward.LAST_SWEEP)
-    t_members = np.full(n_sweep, np.inf)
-    cold = [None] * n_sweep
-    for _ in range(args.repeats):
+        stats = list(forward.LAST_SWEEP)
         for k, p in enumerate(members):
             t0 = time.perf_counter()
             cold[k] = forward.evaluate(model, p)
             t_members[k] = min(t_members[k], time.perf_counter() - t0)
+    t_sweep = float(t_sweep_members.sum())
     t_cold = float(t_members.sum())
     ok_cold = all(bool(c.ok) for c in cold)
     dy = max(float(np.max(np.abs(c.y - sw.y[k]))) for k, c in enumerate(cold))
@@ -179,6 +181,9 @@ def main(argv=None) -> int:
         "| measurement | time | ratio / result | target | met |", "|---|---|---|---|---|",
         *[f"| {a} | {b} | {c} | {d} | {e} |" for a, b, c, d, e in rows], "",
         f"Best whole sweep: {t_sweep_whole:.2f} s (ratio {t_cold / t_sweep_whole:.2f}x).", "",
+        "Per member, best of the rounds [ms]: sweep "
+        f"{np.round(1e3 * t_sweep_members).astype(int).tolist()}, cold "
+        f"{np.round(1e3 * t_members).astype(int).tolist()}.", "",
         f"Sweep: all members converged: {bool(sw.ok.all())}; cold: {ok_cold}; max "
         f"|y_sweep - y_cold| = {dy:.1e}, max |jac_sweep - jac_cold| = {djac:.1e}. "
         f"Fit converged: {res.converged} ({res.message}).", "",

@@ -27,8 +27,9 @@ parameters as one multi-column solve, and the observed column's Jacobian); a col
 member as a predictor-corrector continuation step (Allgower & Georg 2003, *Introduction to
 Numerical Continuation Methods*, SIAM, §2.2-2.3): the predictor is the tangent at the previous
 root, :math:`Y_k \approx Y_{k-1} + (\partial Y/\partial\vartheta)\,\Delta\vartheta` in the
-fits' unconstrained coordinates :math:`\vartheta` (``ln St``, ``logit e``, ...; the tangents
-are the implicit derivatives the Jacobian of the previous member already computed), made cubic
+parameter table's continuation coordinates :math:`\vartheta` (``PATHS``: ``1/St``, in which
+the residual is affine, ``logit e``, ``ln R_diss``, ...; the tangents are the implicit
+derivatives the Jacobian of the previous member already computed), made cubic
 (Hermite, with the tangents at both previous roots) when the last three members lie on one
 straight line in :math:`\vartheta`. The corrector (:func:`_chord_fn`) is the chord iteration
 with the exact factorisation at the previous root, Anderson-accelerated
@@ -55,7 +56,6 @@ from typing import Any, NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
@@ -64,10 +64,10 @@ from gasgrain import solver as _solver
 from gasgrain.progress import progress_bar
 from gasgrain.scenes import couette
 from gasgrain.scenes.couette import solve as couette_solve
-from gasgrain.scenes.couette.parameters import active_names
+from gasgrain.scenes.couette.parameters import PATHS, active_names
 
 from . import sharding
-from .parameters import TRANSFORMS, stack_params
+from .parameters import stack_params
 
 
 __all__ = ["Backend", "COUETTE", "COUETTE_1D", "COUETTE_FIELDS", "Evaluation", "evaluate",
@@ -184,19 +184,6 @@ def _warm_fn(model, column, backend):
     return compilation.jit(_make_core(model, column, backend, warm=True))
 
 
-def _solve_columns(lu, b_loc, b_glob):
-    """``J^{-1} b`` for ``P`` right-hand sides at once (``b_loc (P, n, m)``, ``b_glob (P, k)``)
-    with the bordered factors ``lu`` (Schur complement on the border, as
-    :meth:`gasgrain.solver.BorderedLU.solve`): one block sweep with ``P`` columns instead of
-    ``P`` batched sweeps."""
-    y = lu.tri.solve(jnp.moveaxis(b_loc, 0, -1))  # (n, m, P)
-    if lu.S_lu.shape[0] == 0:
-        return jnp.moveaxis(y, -1, 0), jnp.zeros((b_loc.shape[0], 0), y.dtype)
-    zz = jsl.lu_solve((lu.S_lu, lu.S_piv), b_glob.T - jnp.einsum("kia,iap->kp", lu.row, y))
-    x = y - jnp.einsum("iak,kp->iap", lu.X, zz)
-    return jnp.moveaxis(x, -1, 0), zz.T
-
-
 @functools.lru_cache(maxsize=16)
 def _root_fn(model, column, backend):
     r"""Jitted ``(params, Y, z) -> (y, jac, dY, dz, lu)`` at a converged 2D root.
@@ -223,10 +210,12 @@ def _root_fn(model, column, backend):
         _, lin = jax.linearize(F, Y, z, flat)
         zY, zz, zp = jnp.zeros_like(Y), jnp.zeros_like(z), jnp.zeros_like(flat)
         jac = _solver.structured_jacobian(lambda a, b, _: lin(a, b, zp), Y, z, None, pattern)
-        lu = _solver.factor_bordered(jac)
         eye = jnp.eye(flat.shape[0], dtype=flat.dtype)
         dF_loc, dF_glob = jax.vmap(lambda e: lin(zY, zz, e))(eye)
-        dY, dz = _solve_columns(lu, -dF_loc, -dF_glob)
+        # the factors and all P tangent columns from one block sweep (with A^{-1} C)
+        lu, x, w = _solver.factor_bordered_solve(jac, -jnp.moveaxis(dF_loc, 0, -1),
+                                                 -dF_glob.T)
+        dY, dz = jnp.moveaxis(x, -1, 0), w.T
 
         def h(Y_, z_, fl):
             return backend.observables(model, eqx.combine(unravel(fl), rest), Y_, z_)[column]
@@ -300,9 +289,10 @@ CHORD_REFRESHES = 2
 
 
 class _Root(NamedTuple):
-    """A converged 2D member, as the next member of a sweep uses it: its unconstrained
-    parameters ``u`` (flat, active ones), state, tangents ``dY, dz`` per unit of ``u`` and
-    the factorisation ``lu`` of the Jacobian at the root."""
+    """A converged 2D member, as the next member of a sweep uses it: its
+    continuation coordinates ``u`` (flat, active parameters; :func:`_path_coordinates`),
+    state, tangents ``dY, dz`` per unit of ``u`` and the factorisation ``lu`` of the
+    Jacobian at the root."""
 
     u: np.ndarray
     Y: Any
@@ -312,28 +302,31 @@ class _Root(NamedTuple):
     lu: Any
 
 
-def _flat_transforms(model, params) -> list[str]:
-    """The transform ("log", "logit", "identity") of each entry of the flat active
-    parameter vector (:func:`jax.flatten_util.ravel_pytree` order)."""
+def _flat_paths(model, params) -> list[str]:
+    """The continuation coordinate (:data:`gasgrain.scenes.couette.parameters.PATHS`: "log",
+    "logit", "identity" or "inverse") of each entry of the flat active parameter vector
+    (:func:`jax.flatten_util.ravel_pytree` order)."""
     diff, _ = eqx.partition(params, _active_spec(model, params))
     out = []
     for path, leaf in jax.tree_util.tree_flatten_with_path(diff)[0]:
-        out += [TRANSFORMS.get(path[0].name, "identity")] * int(np.size(leaf))
+        out += [PATHS.get(path[0].name, "identity")] * int(np.size(leaf))
     return out
 
 
-def _unconstrained(model, params):
-    r"""``(u, dp/du)`` of the flat active parameters (:mod:`inference.parameters`'
-    transforms: ``ln`` on (0, inf), ``logit`` on (0, 1)); numpy, on the host (the
+def _path_coordinates(model, params):
+    r"""``(u, dp/du)`` of the flat active parameters in the sweeps' continuation coordinates
+    (:data:`~gasgrain.scenes.couette.parameters.PATHS`: ``ln`` on (0, inf), ``logit`` on
+    (0, 1), ``1/p`` for ``stokes``, in which the residual is affine); numpy, on the host (the
     :func:`jax.flatten_util.ravel_pytree` order, without its eager device operations)."""
     diff, _ = eqx.partition(params, _active_spec(model, params))
     leaves = [np.ravel(np.asarray(x, dtype=float)) for x in jax.tree.leaves(diff)]
     p = np.concatenate(leaves) if leaves else np.zeros(0)
-    kind = np.array(_flat_transforms(model, params))
-    log, logit = kind == "log", kind == "logit"
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.where(log, np.log(p), np.where(logit, np.log(p) - np.log1p(-p), p))
-    dpdu = np.where(log, p, np.where(logit, p * (1.0 - p), 1.0))
+    kind = np.array(_flat_paths(model, params))
+    log, logit, inv = kind == "log", kind == "logit", kind == "inverse"
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        u = np.where(log, np.log(p), np.where(logit, np.log(p) - np.log1p(-p),
+                                               np.where(inv, 1.0 / p, p)))
+        dpdu = np.where(log, p, np.where(logit, p * (1.0 - p), np.where(inv, -p * p, 1.0)))
     return u, dpdu
 
 
@@ -349,11 +342,11 @@ def _root_record(u_dpdu, Y, z, dY, dz, lu) -> _Root:
 
 
 def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
-    r"""Predictor at unconstrained parameters ``u`` from the last root (tangent, first
-    order) and, when the last three members are collinear in ``u``, the one before it
-    (cubic Hermite: the cubic through both roots with both tangents, exact on cubic paths;
-    extrapolation error :math:`O(\Delta u^4)` against :math:`O(\Delta u^2)` of the
-    tangent). ``None`` if ``u`` cannot be compared (e.g. St = inf on one side)."""
+    r"""Predictor at continuation coordinates ``u`` (:func:`_path_coordinates`) from the
+    last root (tangent, first order) and, when the last three members are collinear in
+    ``u``, the one before it (cubic Hermite: the cubic through both roots with both
+    tangents, exact on cubic paths; extrapolation error :math:`O(\Delta u^4)` against
+    :math:`O(\Delta u^2)` of the tangent). ``None`` if ``u`` cannot be compared (not finite)."""
     du = u - prev.u
     if not np.all(np.isfinite(du)):
         return None
@@ -385,8 +378,12 @@ def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
     return Y, z
 
 
-def _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu=None):
-    y, jac, dY, dz, lu = _root_fn(model, column, backend)(params, Y, z)
+def _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu=None, pending=None):
+    """The :class:`Evaluation` and :class:`_Root` at a converged state: the outputs of
+    :func:`_root_fn` (``pending``: already dispatched for this state) fetched to the host."""
+    if pending is None:
+        pending = _root_fn(model, column, backend)(params, Y, z)
+    y, jac, dY, dz, lu = pending
     # one transfer for everything the host needs (the factors stay on the device)
     y, jac, dY, dz, Y, z = jax.device_get((y, jac, dY, dz, Y, z))
     ok = ok and bool(np.all(np.isfinite(y)))
@@ -394,7 +391,7 @@ def _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu=None):
     if not ok:
         return ev, None
     if u_dpdu is None:
-        u_dpdu = _unconstrained(model, params)
+        u_dpdu = _path_coordinates(model, params)
     return ev, _root_record(u_dpdu, Y, z, dY, dz, lu)
 
 
@@ -404,7 +401,7 @@ def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=N
     warm from ``(Y0, z0)``, or a continuation step from the sweep's last roots ``prev``,
     ``prev2`` (predictor-corrector, module docstring). ``host_params``: the same parameters
     as numpy leaves (their transforms are computed on the host)."""
-    u_dpdu = _unconstrained(model, params if host_params is None else host_params)
+    u_dpdu = _path_coordinates(model, params if host_params is None else host_params)
     if prev is not None:
         u = u_dpdu[0]
         how = {}
@@ -416,8 +413,13 @@ def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=N
         Ya, za = jax.device_put((Ya, za))
         chord, took = _chord_fn(model, backend)(params, Ya, za, prev.Y, prev.z, prev.lu,
                                                 select)
+        # JAX dispatches asynchronously: the root program is queued before the host learns
+        # whether the chord converged, so the device runs it straight after the chord (it is
+        # discarded if the chord gave up)
+        pending = _root_fn(model, column, backend)(params, chord.Y, chord.z)
         sol, chord_ok = chord, _converged(chord)
         if not chord_ok:  # Newton-Krylov from the chord's best iterate or the start
+            pending = None
             sol, _ = _newton_fn(model, backend)(params, chord.Y, chord.z, Ya, za, prev.lu,
                                                 np.asarray(False), np.asarray(True))
         ok = chord_ok or _converged(sol)
@@ -426,7 +428,7 @@ def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=N
                                    refreshes=sol.jacobian_refreshes, took=took))
         t1 = time.perf_counter()
         out = _at_root(model, params, sol.Y, sol.z, ok, int(info["steps"]), column, backend,
-                       u_dpdu)
+                       u_dpdu, pending)
         hist = info["hist"]
         LAST_SWEEP.append(dict(steps=int(info["steps"]),
                                gmres=0 if chord_ok else int(info["its"]),

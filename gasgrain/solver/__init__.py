@@ -17,6 +17,7 @@ from .block_tridiagonal import (
     BorderedLU as BorderedLU,
     factor_block_tridiagonal as factor_block_tridiagonal,
     factor_bordered as factor_bordered,
+    factor_bordered_solve as factor_bordered_solve,
     solve_bordered as solve_bordered,
 )
 from .implicit import implicit_root as implicit_root, steady_state as steady_state
@@ -44,6 +45,7 @@ __all__ = [
     "NewtonSolution",
     "factor_block_tridiagonal",
     "factor_bordered",
+    "factor_bordered_solve",
     "implicit_root",
     "solve_bordered",
     "solve_chord",

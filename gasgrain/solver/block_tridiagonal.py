@@ -83,6 +83,7 @@ __all__ = [
     "BorderedLU",
     "factor_block_tridiagonal",
     "factor_bordered",
+    "factor_bordered_solve",
     "solve_bordered",
 ]
 
@@ -410,6 +411,30 @@ def factor_bordered(jac: BorderedBlockTridiagonal) -> BorderedLU:
     S = jac.corner - jnp.einsum("kia,ial->kl", jac.row, X)
     S_lu, S_piv = jsl.lu_factor(S)
     return BorderedLU(tri=tri, X=X, S_lu=S_lu, S_piv=S_piv, col=jac.col, row=jac.row)
+
+
+@filter_jit
+def factor_bordered_solve(
+    jac: BorderedBlockTridiagonal, b_loc: Float[Array, "n m r"], b_glob: Float[Array, "k r"]
+) -> tuple[BorderedLU, Array, Array]:
+    r"""Factorise ``jac`` and solve ``J (x, z) = (b_loc, b_glob)`` for ``r`` right-hand sides,
+    with :math:`A^{-1} C` and :math:`A^{-1} b` from ONE block sweep of ``k + r`` columns
+    (:func:`factor_bordered` followed by a solve sweeps twice). Returns the factors (as
+    :func:`factor_bordered`) and ``x (n, m, r)``, ``z (k, r)``."""
+    tri = factor_block_tridiagonal(jac.lower, jac.diag, jac.upper)
+    n, m, k = jac.shape_nmk
+    dtype = tri.G.dtype
+    b_loc = jnp.asarray(b_loc, dtype)
+    if k == 0:
+        lu = BorderedLU(tri=tri, X=jnp.zeros((n, m, 0), dtype), S_lu=jnp.zeros((0, 0), dtype),
+                        S_piv=jnp.zeros((0,), jnp.int32), col=jac.col, row=jac.row)
+        return lu, tri.solve(b_loc), jnp.zeros((0, b_loc.shape[-1]), dtype)
+    sol = tri.solve(jnp.concatenate([jac.col.astype(dtype), b_loc], axis=-1))
+    X, y = sol[..., :k], sol[..., k:]
+    S_lu, S_piv = jsl.lu_factor(jac.corner - jnp.einsum("kia,ial->kl", jac.row, X))
+    z = jsl.lu_solve((S_lu, S_piv), b_glob - jnp.einsum("kia,iar->kr", jac.row, y))
+    lu = BorderedLU(tri=tri, X=X, S_lu=S_lu, S_piv=S_piv, col=jac.col, row=jac.row)
+    return lu, y - jnp.einsum("iak,kr->iar", X, z), z
 
 
 @filter_jit

@@ -103,3 +103,34 @@ def test_csv_roundtrip_and_errors(tmp_path):
             measured.read_profile_csv(h)
     with pytest.raises(ValueError, match="cannot read"):
         measured.read_profile_csv(tmp_path / "missing.csv")
+
+
+def test_sweep_path_coordinates_and_their_derivative():
+    """A 2D sweep's predictor coordinates (forward._path_coordinates, from the table's PATHS):
+    1/St for the Stokes number (the residual is affine in it), the fit transforms otherwise;
+    dp/du against central differences of the coordinate map, entry by entry."""
+    from gasgrain.scenes.couette import model_from_scene
+    from gasgrain.scenes.couette.parameters import PATHS, TRANSFORMS
+    from inference import forward
+
+    assert PATHS["stokes"] == "inverse"
+    assert all(PATHS[n] == TRANSFORMS[n] for n in PATHS if n != "stokes")
+    sc = load_scene("microgravity-cell", ["geometry.cells=8", "geometry.cells_z=4"])
+    model, params = model_from_scene(sc), params_from_scene(sc)
+    host = jax.tree.map(np.asarray, params)
+    u, dpdu = forward._path_coordinates(model, host)
+    kinds = forward._flat_paths(model, host)
+    i = kinds.index("inverse")
+    assert kinds.count("inverse") == 1
+    np.testing.assert_allclose(u[i], 1.0 / float(params.stokes), rtol=1e-15)
+    assert {"log", "logit", "identity"} <= set(kinds)
+    p = np.concatenate([np.ravel(np.asarray(x, float)) for x in jax.tree.leaves(
+        jax.tree.map(lambda a, keep: a if keep else None, host,
+                     forward._active_spec(model, host)))])
+    inverse = {"log": np.exp, "logit": lambda t: 1.0 / (1.0 + np.exp(-t)),
+               "inverse": lambda t: 1.0 / t, "identity": lambda t: t}
+    for j, kind in enumerate(kinds):
+        np.testing.assert_allclose(inverse[kind](u[j]), p[j], rtol=1e-12, atol=1e-12)
+        h = 1e-6 * max(1.0, abs(u[j]))
+        fd = (inverse[kind](u[j] + h) - inverse[kind](u[j] - h)) / (2 * h)
+        np.testing.assert_allclose(dpdu[j], fd, rtol=1e-6, atol=1e-12)

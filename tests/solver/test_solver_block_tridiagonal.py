@@ -9,6 +9,7 @@ from gasgrain.solver import (
     BorderedBlockTridiagonal,
     factor_block_tridiagonal,
     factor_bordered,
+    factor_bordered_solve,
     solve_bordered,
 )
 
@@ -68,6 +69,26 @@ def test_bordered_solve_matches_dense(n, m, k, dominant):
     np.testing.assert_allclose(np.concatenate([np.ravel(x), z]), ref, rtol=0, atol=tol)
     refT = np.linalg.solve(D.T, rhs)
     np.testing.assert_allclose(np.concatenate([np.ravel(xT), zT]), refT, rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_factor_and_solve_many_columns(k):
+    """factor_bordered_solve: r columns against the dense solve, and factors that solve like
+    factor_bordered's (they are reused as a preconditioner)."""
+    rng = np.random.default_rng(40 + k)
+    n, m, r = 9, 4, 5
+    J = _matrix(rng, n, m, k, True)
+    B, G = rng.normal(size=(n, m, r)), rng.normal(size=(k, r))
+    lu, X, Z = factor_bordered_solve(J, jnp.asarray(B), jnp.asarray(G))
+    assert X.shape == (n, m, r) and Z.shape == (k, r)
+    ref = np.linalg.solve(np.asarray(J.to_dense()),
+                          np.concatenate([B.reshape(n * m, r), G], axis=0))
+    np.testing.assert_allclose(np.concatenate([np.reshape(X, (n * m, r)), Z]), ref,
+                               rtol=0, atol=1e-12 * np.abs(ref).max())
+    b, g = rng.normal(size=(n, m)), rng.normal(size=(k,))
+    for a, c in zip(lu.solve(jnp.asarray(b), jnp.asarray(g)),
+                    factor_bordered(J).solve(jnp.asarray(b), jnp.asarray(g))):
+        np.testing.assert_allclose(a, c, rtol=1e-12, atol=1e-14)
 
 
 def test_within_block_pivoting():

@@ -3,12 +3,15 @@ r"""The one parameter table of the Couette cell, and the map scene -> (model, pa
 :data:`PARAMETERS` lists every field of :class:`~.model.CouetteParams` once: its name, the
 scene key it comes from, its unit, its domain (taken from the scene field's range rule, so
 the scene check, the CLI and :mod:`inference.parameters` share one set of bounds), the
-transform fits use (``logit`` on (0, 1), ``log`` on (0, inf), else ``identity``), whether it
+transform fits use (``logit`` on (0, 1), ``log`` on (0, inf), else ``identity``), the
+coordinate a sweep's predictor extrapolates in (``path``: the fit transform, except ``inverse``
+for ``stokes``, in whose reciprocal the residual is affine), whether it
 belongs to the gas (no effect in a dry scene), the dimensions it acts in, and a one-line
 meaning. Everything else is derived from it: :data:`SCENE_KEYS`, :data:`TRANSFORMS`,
-:data:`DOMAINS`, :data:`GAS_PARAMS`, :data:`PARAM_NAMES`, :func:`params_from_scene` and the
-help texts. A :class:`CouetteParams` field without a row (or a row without a field) makes
-:func:`check_table` -- run before the first scene is mapped -- fail loudly.
+:data:`PATHS`, :data:`DOMAINS`, :data:`GAS_PARAMS`, :data:`PARAM_NAMES`,
+:func:`params_from_scene` and the help texts. A :class:`CouetteParams` field without a row
+(or a row without a field) makes :func:`check_table` -- run before the first scene is
+mapped -- fail loudly.
 
 The table itself is plain Python (no JAX import), so that the command line can read names,
 domains and help texts before it decides to solve anything.
@@ -28,7 +31,7 @@ from ..spec import TABLES
 
 __all__ = [
     "Param", "PARAMETERS", "PARAM_NAMES", "SCALAR_NAMES", "SCENE_KEYS", "TRANSFORMS",
-    "DOMAINS", "GAS_PARAMS", "DRY_STOKES", "check_table", "check_scene_value", "domain",
+    "PATHS", "DOMAINS", "GAS_PARAMS", "DRY_STOKES", "check_table", "check_scene_value", "domain",
     "param_help",
     "params_from_scene", "model_from_scene", "cell_from_scene", "active_names",
 ]
@@ -51,6 +54,7 @@ class Param:
     size: int = 1
     from_scene: object = None  # scene value -> parameter value (default: float)
     domain_override: tuple | None = None
+    path: str = ""  # continuation coordinate of sweeps' predictors (default: transform)
 
     @property
     def domain(self) -> tuple[float, float]:
@@ -75,8 +79,13 @@ PARAMETERS: tuple[Param, ...] = (
     Param("mu_w", "bumps.mu", "-", "identity", "sphere-bump Coulomb friction"),
     Param("beta0_w", "bumps.beta0", "-", "identity", "sphere-bump tangential restitution"),
     Param("nu_mean", "flow.nu_mean", "-", "identity", "mean solid fraction of the cell"),
+    # path: the gas enters only through mu_g ~ 1/tau_s ~ 1/St (drag and Sangani dissipation,
+    # terms.pure_gas_viscosity), so the residual is affine in 1/St and a sweep's predictor
+    # extrapolates in 1/St (on the 2D cell at St = 2000 ... 160 its error is 30-3000x smaller
+    # than in ln St; benchmarks/results/inference_2d.md)
     Param("stokes", "flow.stokes", "-", "log",
-          "cell Stokes number St = tau_s dU / W (inf = dry)", gas=True, from_scene=_stokes),
+          "cell Stokes number St = tau_s dU / W (inf = dry)", gas=True, from_scene=_stokes,
+          path="inverse"),
     Param("inner_speed", "flow.inner_speed", "boundary speed", "identity",
           "speed of the inner bumpy wall"),
     Param("outer_speed", "flow.outer_speed", "boundary speed", "identity",
@@ -146,6 +155,9 @@ SCENE_KEYS = {p.scene_key: p.name for p in PARAMETERS if p.size == 1 and p.from_
               or p.name == "stokes"}
 #: transform of each scalar parameter: "logit", "log" or "identity"
 TRANSFORMS = {n: _OWNER[n].transform for n in SCALAR_NAMES}
+#: coordinate of each scalar parameter in which a sweep's predictor extrapolates: a transform
+#: of :data:`TRANSFORMS` or "inverse" (1 / value)
+PATHS = {n: _OWNER[n].path or _OWNER[n].transform for n in SCALAR_NAMES}
 #: open domain of each scalar parameter's value
 DOMAINS = {n: _OWNER[n].domain for n in SCALAR_NAMES}
 #: scalar parameters of the gas (no effect in a dry scene)
