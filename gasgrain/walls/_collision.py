@@ -190,7 +190,11 @@ def _friction_inputs(a, b, e, mu, beta0, scale=None):
     alpha = (2.0 / 7.0) * (1.0 + beta0)
     if scale is not None:
         b, c1 = b / scale, c1 / scale
-    return tuple(jnp.broadcast_arrays(a, b, c1, alpha))
+    # ``a`` keeps its own shape: b, c1, alpha may be shared along an axis of a (the +-psi
+    # contacts of _psi_level), and friction_sums computes what depends on them only once
+    b, c1, alpha = jnp.broadcast_arrays(b, c1, alpha)
+    shape = jnp.broadcast_shapes(jnp.shape(a), b.shape)
+    return jnp.broadcast_to(a, shape), b, c1, alpha
 
 
 def friction_sums(a, b, c1, alpha, n_r, tangents=None):
@@ -198,7 +202,10 @@ def friction_sums(a, b, c1, alpha, n_r, tangents=None):
 
     Returns ``(ft, dt)``; with ``tangents`` (of ``a, b, c1, alpha``, arrays) also their
     tangents, ``((ft, dt), (t_ft, t_dt))``, from the closed-form partials (plain JAX: a
-    hand-written JVP, contracted with the tangents at the nodes). Each row (value or
+    hand-written JVP, contracted with the tangents at the nodes). ``b, c1, alpha`` (one
+    shape) may have size-1 axes along which ``a`` varies (the two signs of the contact angle,
+    :func:`_psi_level`): the nodes, the Rice densities and the stick-slip switch, which
+    depend on them only, are then computed once for both (a quarter of a 2D residual). Each row (value or
     tangent) is reduced over the nodes by its own product with the weights (a ``dot``), so
     the rows are materialised and every node-level intermediate (Rice densities, truncated
     moments) is computed once per node. A stacked elementwise reduction (one kernel) made
@@ -319,15 +326,18 @@ def elementwise_jvp(fn, fn_jvp):
     return wrapped
 
 
-def wall_ratios(xi, theta_b, e, mu, beta0, scale=None, *, friction, n_psi, n_r):
+def wall_ratios(xi, theta_b, e, mu, beta0, scale=None, *, friction, n_psi, n_r, flat=False):
     r"""``(S/N, D/N)`` of :func:`wall_average`; with friction through :func:`elementwise_jvp`.
 
     Without friction the (cheap) quadrature is differentiated by JAX directly (``scale``,
-    the spread of the tangential contact velocity, then plays no role).
+    the spread of the tangential contact velocity, then plays no role). ``flat``: a flat
+    wall (``theta_b = 0``, ``n_psi = 1``), whose contacts at +psi and -psi coincide, so
+    the friction sums are computed for one of them (half the nodes).
     """
 
     def ratios(*p):
-        big_n, big_s, big_d = wall_average(*p, friction=friction, n_psi=n_psi, n_r=n_r)
+        big_n, big_s, big_d = wall_average(*p, friction=friction, n_psi=n_psi, n_r=n_r,
+                                           flat=flat)
         return big_s / big_n, big_d / big_n
 
     args = (xi, theta_b, e, mu, beta0)
@@ -338,7 +348,7 @@ def wall_ratios(xi, theta_b, e, mu, beta0, scale=None, *, friction, n_psi, n_r):
 
     def ratios_jvp(p, tp):
         # psi-level inputs of the friction sums, their tangents by JAX (cheap) ...
-        fin, t_fin = jax.jvp(lambda *q: _psi_level(*q, n_psi=n_psi)[1], p, tp)
+        fin, t_fin = jax.jvp(lambda *q: _psi_level(*q, n_psi=n_psi, flat=flat)[1], p, tp)
         # ... the node sums with their hand-written JVP ...
         fr, t_fr = friction_sums(*fin, n_r, tangents=t_fin)
         # ... the psi-level rows by JAX, values and tangents in one reduction ...
@@ -359,7 +369,7 @@ def wall_ratios(xi, theta_b, e, mu, beta0, scale=None, *, friction, n_psi, n_r):
     return elementwise_jvp(ratios, ratios_jvp)(*args)
 
 
-def wall_average(xi, theta_b, e, mu, beta0, scale=None, *, friction, n_psi, n_r):
+def wall_average(xi, theta_b, e, mu, beta0, scale=None, *, friction, n_psi, n_r, flat=False):
     r"""Normal stress, shear and dissipation (units n m T, n m T^{3/2}) at slip ``xi``.
 
     ``xi, theta_b, e, mu, beta0`` (and ``scale``) are 1-D arrays of equal length ``B``. The
@@ -382,19 +392,21 @@ def wall_average(xi, theta_b, e, mu, beta0, scale=None, *, friction, n_psi, n_r)
     """
     if not friction:
         return _combine(xi, theta_b, e, mu, beta0, n_psi, None)
-    _, fin = _psi_level(xi, theta_b, e, mu, beta0, scale, n_psi=n_psi)
+    _, fin = _psi_level(xi, theta_b, e, mu, beta0, scale, n_psi=n_psi, flat=flat)
     return _combine(xi, theta_b, e, mu, beta0, n_psi, friction_sums(*fin, n_r), scale)
 
 
-def _psi_level(xi, theta_b, e, mu, beta0, scale=None, *, n_psi):
-    """Contact angles and the friction-sum inputs ``(a, b, c1, alpha)``, ``(B, 2, n_psi)``:
-    contacts at +psi (index 0) and -psi (index 1): a -> -a, b unchanged."""
+def _psi_level(xi, theta_b, e, mu, beta0, scale=None, *, n_psi, flat=False):
+    """Contact angles and the friction-sum inputs ``(a, b, c1, alpha)``: ``a`` of shape
+    ``(B, 2, n_psi)``, contacts at +psi (index 0) and -psi (index 1), a -> -a; ``b, c1,
+    alpha`` of shape ``(B, 1, n_psi)``, the same for both. ``flat`` (``theta_b = 0``): the
+    two contacts coincide and ``a`` has the one, ``(B, 1, n_psi)``."""
     t, _ = legendre_unit(n_psi)
     psi = theta_b[:, None] * jnp.asarray(t)[None, :]
     sp, cp = jnp.sin(psi), jnp.cos(psi)
-    sign = jnp.asarray([1.0, -1.0])[None, :, None]
+    sign = jnp.asarray([1.0] if flat else [1.0, -1.0])[None, :, None]
     a2 = (xi[:, None] * sp)[:, None, :] * sign
-    b2 = jnp.broadcast_to((xi[:, None] * cp)[:, None, :], a2.shape)
+    b2 = (xi[:, None] * cp)[:, None, :]  # (B, 1, n_psi): shared by both signs
     sc = None if scale is None else scale[:, None, None]
     fin = _friction_inputs(a2, b2, e[:, None, None], mu[:, None, None], beta0[:, None, None], sc)
     return (sp, cp), fin
@@ -423,7 +435,8 @@ def _psi_rows(xi, theta_b, n_psi, fr, scale=None):
         if scale is not None:  # back from g_t / s to g_t (wall_average)
             sc = scale[:, None, None]
             ft, dt = sc * ft, sc * sc * dt
-        fp, fm, dp, dm = ft[:, 0], ft[:, 1], dt[:, 0], dt[:, 1]
+        fp, dp = ft[:, 0], dt[:, 0]
+        fm, dm = (fp, dp) if ft.shape[1] == 1 else (ft[:, 1], dt[:, 1])  # flat: one contact
         rows += [sp * (fp - fm), cp * (fp + fm), dp + dm]
     return jnp.stack(rows)
 

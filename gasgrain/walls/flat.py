@@ -152,7 +152,8 @@ def flat_wall_ratios(
         scale = contact_spread(contact_model, None if spin_ratio is None else sr_f, xi_f)
     if model == "quadrature":
         zero = jnp.zeros_like(xi_f)
-        s, d = wall_ratios(xi_f, zero, e_f, mu_f, b0_f, scale, friction=True, n_psi=1, n_r=n_r)
+        s, d = wall_ratios(xi_f, zero, e_f, mu_f, b0_f, scale, friction=True, n_psi=1, n_r=n_r,
+                           flat=True)
     elif model == "sliding":
         sgn = xi_f / jnp.sqrt(xi_f * xi_f + sign_width * sign_width)
         s = mu_f * sgn
