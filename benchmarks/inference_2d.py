@@ -12,15 +12,16 @@ Measured in ONE run on one machine, after compilation (compile times reported ap
    previous root. Target: <= 8 iterations.
 3. **warm sweep** -- profile and Jacobian (all parameters) at 16 Stokes numbers (2000 ... 30,
    log), each member a predictor-corrector continuation step from the previous ones
-   (``forward.evaluate_batch`` of a 2D cell: tangent/Hermite predictor, Newton-Krylov
-   preconditioned by the factorisation at the previous root), against 16 independent cold
+   (``forward.evaluate_batch`` of a 2D cell: tangent/Hermite predictor in 1/St, a chord
+   corrector with the factorisation at the previous root), against 16 independent cold
    evaluations (``forward.evaluate`` without a start: 1D guess, 2D Newton-Krylov, Jacobian).
    Target: >= 3x faster. The range stops at St = 30 because at St = 20 the cold solve of this
    cell fails (its 1D guess does not converge and the Stokes continuation takes minutes), so
-   both sides compare the same 16 converged members. Each side's time is the sum over the
-   members of each member's best of ``--repeats`` (the sweep repeated whole, each member's
-   time taken inside it; so load spikes inflate neither side), the two sides alternating
-   round by round; the best whole sweep is reported too.
+   both sides compare the same 16 converged members. The two sides alternate round by round
+   (``--repeats`` rounds: one whole sweep, then the 16 cold evaluations), so a slow phase of
+   the machine falls on both; each side's time is its best round (the sweep overlaps the
+   members on the device, so only its whole time means something), and the ratio of each
+   round is reported too, with the cold side's sum of per-member bests.
 
 Default grid 64 x 16 (``--cells``, ``--cells-z``), scene ``microgravity-cell`` (P1 Fig. 2
 cell, St = 50) with the Torquato g0 at nu_mean = 0.3 (converges from cold at every St of the
@@ -124,17 +125,22 @@ def main(argv=None) -> int:
     # the two sides alternate, one whole sweep and then the 16 cold evaluations per round, so
     # a slow phase of the shared machine (timings here drift by up to 40 % within a minute)
     # falls on both sides alike
+    round_ratios, t_cold_whole = [], np.inf
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         sw = forward.evaluate_batch(model, batch, progress=False)
-        t_sweep_whole = min(t_sweep_whole, time.perf_counter() - t0)
+        t_round = time.perf_counter() - t0
+        t_sweep_whole = min(t_sweep_whole, t_round)
         t_sweep_members = np.minimum(t_sweep_members, forward.LAST_SWEEP_MEMBER_S)
         stats = list(forward.LAST_SWEEP)
+        t0 = time.perf_counter()
         for k, p in enumerate(members):
-            t0 = time.perf_counter()
+            t1 = time.perf_counter()
             cold[k] = forward.evaluate(model, p)
-            t_members[k] = min(t_members[k], time.perf_counter() - t0)
-    t_sweep = float(t_sweep_members.sum())
+            t_members[k] = min(t_members[k], time.perf_counter() - t1)
+        t_cold_round = time.perf_counter() - t0
+        t_cold_whole = min(t_cold_whole, t_cold_round)
+        round_ratios.append(t_cold_round / t_round)
     t_cold = float(t_members.sum())
     ok_cold = all(bool(c.ok) for c in cold)
     dy = max(float(np.max(np.abs(c.y - sw.y[k]))) for k, c in enumerate(cold))
@@ -148,7 +154,6 @@ def main(argv=None) -> int:
     warm_refresh = sum(s_["refreshes"] for s_ in stats)
     n_pred = sum(s_["predictor"] for s_ in stats)
     newton_med = float(np.median([s_["newton_s"] for s_ in stats]))
-    root_med = float(np.median([s_["root_s"] for s_ in stats]))
 
     info = machine_info()
     rows = [
@@ -162,8 +167,9 @@ def main(argv=None) -> int:
          f"{res.values[0]:.4f} +- {res.stderr[0]:.4f}", "<= 8",
          "yes" if res.iterations <= 8 and res.converged else "no"),
         (f"{n_sweep} St (2000 ... 30) predictor-corrector sweep vs {n_sweep} cold evaluations",
-         f"{t_sweep:.2f} s vs {t_cold:.2f} s", f"{t_cold / t_sweep:.2f}x", ">= 3x",
-         "yes" if t_cold >= 3 * t_sweep else "no"),
+         f"{t_sweep_whole:.2f} s vs {t_cold_whole:.2f} s (best rounds)",
+         f"{t_cold_whole / t_sweep_whole:.2f}x", ">= 3x",
+         "yes" if t_cold_whole >= 3 * t_sweep_whole else "no"),
     ]
     import subprocess
 
@@ -180,8 +186,12 @@ def main(argv=None) -> int:
         f"whole run {time.perf_counter() - t_all:.0f} s.", "",
         "| measurement | time | ratio / result | target | met |", "|---|---|---|---|---|",
         *[f"| {a} | {b} | {c} | {d} | {e} |" for a, b, c, d, e in rows], "",
-        f"Best whole sweep: {t_sweep_whole:.2f} s (ratio {t_cold / t_sweep_whole:.2f}x).", "",
-        "Per member, best of the rounds [ms]: sweep "
+        f"Cold side as the sum of each member's best round: {t_cold:.2f} s "
+        f"(ratio {t_cold / t_sweep_whole:.2f}x). "
+        "Whole cold evaluations / whole sweep, round by round: "
+        f"{', '.join(f'{r:.2f}x' for r in round_ratios)} (median "
+        f"{float(np.median(round_ratios)):.2f}x).", "",
+        "Per member, best of the rounds [ms] (the sweep's overlap on the device): sweep "
         f"{np.round(1e3 * t_sweep_members).astype(int).tolist()}, cold "
         f"{np.round(1e3 * t_members).astype(int).tolist()}.", "",
         f"Sweep: all members converged: {bool(sw.ok.all())}; cold: {ok_cold}; max "
@@ -191,9 +201,10 @@ def main(argv=None) -> int:
         f"{warm_steps} (cold solves take about 6 plus the 1D guess's), GMRES iterations "
         f"{warm_gmres}, preconditioner refreshes {warm_refresh} in all, predictor chosen as "
         f"the start {n_pred} of {len(stats)} times (Hermite, trusted without comparison, "
-        f"{sum(s_['hermite'] for s_ in stats)}). Median per member: corrector "
-        f"{newton_med:.3f} s, Jacobian at the root {root_med:.3f} s (the Jacobian program alone, "
-        f"best of {args.repeats}: {t_root:.3f} s; one cold solve {t_cold_solve:.3f} s).", "",
+        f"{sum(s_['hermite'] for s_ in stats)}). Median per member: until the corrector's "
+        f"convergence flag {newton_med:.3f} s (the Jacobian at the root runs behind it on the "
+        f"device; that program alone, best of {args.repeats}: {t_root:.3f} s; one cold solve "
+        f"{t_cold_solve:.3f} s).", "",
     ])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if not args.quick:

@@ -289,16 +289,17 @@ CHORD_REFRESHES = 2
 
 
 class _Root(NamedTuple):
-    """A converged 2D member, as the next member of a sweep uses it: its
-    continuation coordinates ``u`` (flat, active parameters; :func:`_path_coordinates`),
-    state, tangents ``dY, dz`` per unit of ``u`` and the factorisation ``lu`` of the
-    Jacobian at the root."""
+    """A converged 2D member, as the next member of a sweep uses it: its continuation
+    coordinates ``u`` and ``dp/du`` (flat, active parameters; :func:`_path_coordinates`;
+    host), and on the device its state, tangents ``dY, dz`` per unit of the parameters
+    ``p`` and the factorisation ``lu`` of the Jacobian at the root."""
 
     u: np.ndarray
+    dpdu: np.ndarray
     Y: Any
     z: Any
-    dY: np.ndarray
-    dz: np.ndarray
+    dY: Any
+    dz: Any
     lu: Any
 
 
@@ -337,8 +338,28 @@ def _zero_lu(Y, z):
 
 def _root_record(u_dpdu, Y, z, dY, dz, lu) -> _Root:
     u, dpdu = u_dpdu
-    dpdu = np.where(np.isfinite(dpdu), dpdu, 0.0)
-    return _Root(u, Y, z, dY * dpdu[:, None, None], dz * dpdu[:, None], lu)
+    return _Root(u, np.where(np.isfinite(dpdu), dpdu, 0.0), Y, z, dY, dz, lu)
+
+
+@compilation.jit
+def _extrapolate(Y1, z1, dY1, dz1, w1, Y0, z0, dY0, dz0, w0, du, e, h, t, hermite):
+    r"""The predictor of :func:`_predict` on the device: the tangent step
+    :math:`Y_1 + \sum_j \Delta u_j\,\partial Y_1/\partial u_j` (tangents per unit ``p``
+    times ``w = dp/du``), plus, if ``hermite``, the cubic Hermite terms: with the tangents
+    along the line :math:`T = (\partial Y/\partial u)\cdot e`,
+    :math:`A = (Y_0 - Y_1 + h T_1)/h^2`, :math:`B = (T_0 - T_1)/h`, the cubic through
+    :math:`Y(-h) = Y_0`, :math:`Y'(-h) = T_0` is
+    :math:`Y_1 + T_1 t + (3A + B) t^2 + (2A + B) t^3 / h`."""
+
+    def one(x1, x0, d1, d0):
+        step = jnp.tensordot(du * w1, d1, axes=1)
+        T1, T0 = jnp.tensordot(e * w1, d1, axes=1), jnp.tensordot(e * w0, d0, axes=1)
+        A = (x0 - x1 + h * T1) / h**2
+        B = (T0 - T1) / h
+        return x1 + step + jnp.where(hermite, (3.0 * A + B) * t**2 + (2.0 * A + B) / h * t**3,
+                                     0.0)
+
+    return one(Y1, Y0, dY1, dY0), one(z1, z0, dz1, dz0)
 
 
 def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
@@ -346,36 +367,26 @@ def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
     last root (tangent, first order) and, when the last three members are collinear in
     ``u``, the one before it (cubic Hermite: the cubic through both roots with both
     tangents, exact on cubic paths; extrapolation error :math:`O(\Delta u^4)` against
-    :math:`O(\Delta u^2)` of the tangent). ``None`` if ``u`` cannot be compared (not finite)."""
+    :math:`O(\Delta u^2)` of the tangent). The line test runs on the host, the arithmetic
+    on the device (:func:`_extrapolate`, no transfer of the states). ``None`` if ``u``
+    cannot be compared (not finite)."""
     du = u - prev.u
     if not np.all(np.isfinite(du)):
         return None
-    Y = np.asarray(prev.Y) + np.tensordot(du, prev.dY, axes=1)
-    z = np.asarray(prev.z) + du @ prev.dz
+    e, h, t, hermite, older = np.zeros_like(du), 1.0, 0.0, False, prev
     if prev2 is not None:
         d0 = prev.u - prev2.u
-        h = float(np.linalg.norm(d0))
-        if np.all(np.isfinite(d0)) and h > 0:
-            e = d0 / h
-            t = float(du @ e)
-            if np.linalg.norm(du - t * e) <= 1e-9 * max(abs(t), h):  # on the same line
-                # Y(s) = Y1 + T1 s + c2 s^2 + c3 s^3 with Y(-h) = Y0 and Y'(-h) = T0, the
-                # tangents T = dY/du . e: with A = (Y0 - Y1 + h T1)/h^2 and
-                # B = (T0 - T1)/h, c2 = 3A + B and c3 = (2A + B)/h
-                def coefficients(x1, x0, d1, d0_):
-                    A = (x0 - x1 + h * np.tensordot(e, d1, axes=1)) / h**2
-                    B = (np.tensordot(e, d0_, axes=1) - np.tensordot(e, d1, axes=1)) / h
-                    return 3.0 * A + B, (2.0 * A + B) / h
-
-                c2, c3 = coefficients(np.asarray(prev.Y), np.asarray(prev2.Y), prev.dY,
-                                      prev2.dY)
-                Y = Y + c2 * t**2 + c3 * t**3
-                c2, c3 = coefficients(np.asarray(prev.z), np.asarray(prev2.z), prev.dz,
-                                      prev2.dz)
-                z = z + c2 * t**2 + c3 * t**3
+        hn = float(np.linalg.norm(d0))
+        if np.all(np.isfinite(d0)) and hn > 0:
+            en = d0 / hn
+            tn = float(du @ en)
+            if np.linalg.norm(du - tn * en) <= 1e-9 * max(abs(tn), hn):  # on the same line
+                e, h, t, hermite, older = en, hn, tn, True, prev2
                 if info is not None:
                     info["hermite"] = True
-    return Y, z
+    return _extrapolate(prev.Y, prev.z, prev.dY, prev.dz, prev.dpdu, older.Y, older.z,
+                        older.dY, older.dz, older.dpdu, du, e, np.float64(h), np.float64(t),
+                        np.asarray(hermite))
 
 
 def _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu=None, pending=None):
@@ -384,10 +395,11 @@ def _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu=None, pendi
     if pending is None:
         pending = _root_fn(model, column, backend)(params, Y, z)
     y, jac, dY, dz, lu = pending
-    # one transfer for everything the host needs (the factors stay on the device)
-    y, jac, dY, dz, Y, z = jax.device_get((y, jac, dY, dz, Y, z))
-    ok = ok and bool(np.all(np.isfinite(y)))
-    ev = Evaluation(y, jac, Y, z, np.asarray(ok), np.asarray(steps))
+    # one transfer for everything the host needs (the state, tangents and factors stay on
+    # the device for the next member of a sweep)
+    yh, jach, Yh, zh = jax.device_get((y, jac, Y, z))
+    ok = ok and bool(np.all(np.isfinite(yh)))
+    ev = Evaluation(yh, jach, Yh, zh, np.asarray(ok), np.asarray(steps))
     if not ok:
         return ev, None
     if u_dpdu is None:
@@ -395,50 +407,77 @@ def _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu=None, pendi
     return ev, _root_record(u_dpdu, Y, z, dY, dz, lu)
 
 
-def _evaluate_2d_full(model, params, Y0, z0, column, backend, prev=None, prev2=None,
-                      host_params=None):
-    """``(Evaluation, _Root or None)`` of a 2D cell: cold (robust solve) without a start,
-    warm from ``(Y0, z0)``, or a continuation step from the sweep's last roots ``prev``,
-    ``prev2`` (predictor-corrector, module docstring). ``host_params``: the same parameters
-    as numpy leaves (their transforms are computed on the host)."""
-    u_dpdu = _path_coordinates(model, params if host_params is None else host_params)
-    if prev is not None:
-        u = u_dpdu[0]
-        how = {}
-        pred = _predict(prev, prev2, u, how)
-        Ya, za = (prev.Y, prev.z) if pred is None else pred
-        # a Hermite predictor (three members on a line) is trusted without the comparison
-        select = np.asarray(pred is not None and not how.get("hermite", False))
-        t0 = time.perf_counter()
-        Ya, za = jax.device_put((Ya, za))
-        chord, took = _chord_fn(model, backend)(params, Ya, za, prev.Y, prev.z, prev.lu,
-                                                select)
-        # JAX dispatches asynchronously: the root program is queued before the host learns
-        # whether the chord converged, so the device runs it straight after the chord (it is
-        # discarded if the chord gave up)
-        pending = _root_fn(model, column, backend)(params, chord.Y, chord.z)
-        sol, chord_ok = chord, _converged(chord)
-        if not chord_ok:  # Newton-Krylov from the chord's best iterate or the start
-            pending = None
-            sol, _ = _newton_fn(model, backend)(params, chord.Y, chord.z, Ya, za, prev.lu,
-                                                np.asarray(False), np.asarray(True))
-        ok = chord_ok or _converged(sol)
-        info = jax.device_get(dict(steps=sol.steps, its=sol.linear_iterations,
-                                   chord=chord.steps, hist=sol.residual_history,
-                                   refreshes=sol.jacobian_refreshes, took=took))
-        t1 = time.perf_counter()
-        out = _at_root(model, params, sol.Y, sol.z, ok, int(info["steps"]), column, backend,
-                       u_dpdu, pending)
+class _Pending(NamedTuple):
+    """A sweep member whose outputs are still on the device (fetched together at the end of
+    the sweep, :func:`_fetch`): the root program's outputs, the state, and the corrector's
+    diagnostics."""
+
+    y: Any
+    jac: Any
+    Y: Any
+    z: Any
+    info: dict
+    host: dict
+
+
+def _fetch(pending: list) -> list:
+    """:class:`Evaluation` of every :class:`_Pending` (one transfer for all), ``ok`` also
+    requiring a finite profile; their diagnostics appended to :data:`LAST_SWEEP`."""
+    got = jax.device_get([(p.y, p.jac, p.Y, p.z, p.info) for p in pending])
+    out = []
+    for p, (y, jac, Y, z, info) in zip(pending, got):
+        ok = p.host["ok"] and bool(np.all(np.isfinite(y)))
+        out.append(Evaluation(y, jac, Y, z, np.asarray(ok), np.asarray(int(info["steps"]))))
         hist = info["hist"]
         LAST_SWEEP.append(dict(steps=int(info["steps"]),
-                               gmres=0 if chord_ok else int(info["its"]),
-                               chord=int(info["chord"]), chord_ok=chord_ok,
+                               gmres=0 if p.host["chord_ok"] else int(info["its"]),
+                               chord=int(info["chord"]), chord_ok=p.host["chord_ok"],
                                history=hist[np.isfinite(hist)],
                                refreshes=int(info["refreshes"]), predictor=bool(info["took"]),
-                               hermite=how.get("hermite", False), ok=ok, newton_s=t1 - t0,
-                               root_s=time.perf_counter() - t1))
-        return out
-    elif Y0 is None:
+                               hermite=p.host["hermite"], ok=ok, newton_s=p.host["newton_s"]))
+    return out
+
+
+def _continuation_step(model, params, column, backend, prev, prev2, u_dpdu):
+    """One sweep member from the last roots ``prev``, ``prev2`` (predictor-corrector, module
+    docstring): ``(_Pending, _Root)``, or ``(None, None)`` if the corrector failed.
+
+    The host waits only for the corrector's convergence flag: the predictor runs on the
+    device, the root program is queued right behind the corrector (JAX dispatches
+    asynchronously; it is discarded if the chord gave up), and the root's outputs stay on
+    the device, so the next member is dispatched while this one's Jacobian is computed."""
+    u = u_dpdu[0]
+    how = {}
+    pred = _predict(prev, prev2, u, how)
+    Ya, za = (prev.Y, prev.z) if pred is None else pred
+    # a Hermite predictor (three members on a line) is trusted without the comparison
+    select = np.asarray(pred is not None and not how.get("hermite", False))
+    t0 = time.perf_counter()
+    chord, took = _chord_fn(model, backend)(params, Ya, za, prev.Y, prev.z, prev.lu, select)
+    root = _root_fn(model, column, backend)
+    pending = root(params, chord.Y, chord.z)
+    sol, chord_ok = chord, _converged(chord)
+    if not chord_ok:  # Newton-Krylov from the chord's best iterate or the start
+        sol, _ = _newton_fn(model, backend)(params, chord.Y, chord.z, Ya, za, prev.lu,
+                                            np.asarray(False), np.asarray(True))
+        if not _converged(sol):
+            return None, None
+        pending = root(params, sol.Y, sol.z)
+    y, jac, dY, dz, lu = pending
+    info = dict(steps=sol.steps, its=sol.linear_iterations, chord=chord.steps,
+                hist=sol.residual_history, refreshes=sol.jacobian_refreshes, took=took)
+    host = dict(ok=True, chord_ok=chord_ok, hermite=how.get("hermite", False),
+                newton_s=time.perf_counter() - t0)
+    return _Pending(y, jac, sol.Y, sol.z, info, host), _root_record(u_dpdu, sol.Y, sol.z, dY,
+                                                                     dz, lu)
+
+
+def _evaluate_2d_full(model, params, Y0, z0, column, backend, host_params=None):
+    """``(Evaluation, _Root or None)`` of a 2D cell: cold (robust solve) without a start,
+    warm from ``(Y0, z0)``. ``host_params``: the same parameters as numpy leaves (their
+    transforms are computed on the host)."""
+    u_dpdu = _path_coordinates(model, params if host_params is None else host_params)
+    if Y0 is None:
         Y, z, ok = backend.robust(model, params)
         steps = -1
     else:
@@ -511,7 +550,8 @@ def evaluate(model, params, Y0=None, z0=None, *, column: str = "sqrtT_over_dU",
 
 def _sweep(model, params_batch, n, column, backend, progress) -> Evaluation:
     """2D sweep: each member a continuation step from the last converged ones (predictor-
-    corrector, module docstring); a member whose step fails is solved cold."""
+    corrector, module docstring; :func:`_continuation_step`); a member whose step fails is
+    solved cold. The members' outputs are fetched from the device at the end."""
     host = jax.tree.map(np.asarray, params_batch)
     out, prev, prev2 = [], None, None
     LAST_SWEEP.clear()
@@ -521,15 +561,25 @@ def _sweep(model, params_batch, n, column, backend, progress) -> Evaluation:
         ph = jax.tree.map(lambda a, i=i: np.asarray(a[i]), host)  # host leaves: no eager ops
         p = jax.device_put(ph)  # one transfer for the member's jitted calls
         if prev is not None:
-            ev, root = _evaluate_2d_full(model, p, None, None, column, backend, prev, prev2,
-                                         host_params=ph)
-        if ev is None or not bool(ev.ok):
+            ev, root = _continuation_step(model, p, column, backend, prev, prev2,
+                                          _path_coordinates(model, ph))
+        if ev is None:
             ev, root = _evaluate_2d_full(model, p, None, None, column, backend,
                                          host_params=ph)
         if root is not None:
             prev, prev2 = root, prev
         LAST_SWEEP_MEMBER_S.append(time.perf_counter() - t0)
         out.append(ev)
+    t0 = time.perf_counter()
+    done = iter(_fetch([e for e in out if isinstance(e, _Pending)]))
+    out = [next(done) if isinstance(e, _Pending) else e for e in out]
+    for i, ev in enumerate(out):  # a non-finite profile at a converged state: solve cold
+        if not bool(ev.ok):
+            ph = jax.tree.map(lambda a, i=i: np.asarray(a[i]), host)
+            out[i] = _evaluate_2d_full(model, jax.device_put(ph), None, None, column, backend,
+                                       host_params=ph)[0]
+    if LAST_SWEEP_MEMBER_S:  # the final transfer belongs to the sweep's time
+        LAST_SWEEP_MEMBER_S[-1] += time.perf_counter() - t0
     return Evaluation(*jax.tree.map(lambda *xs: np.stack(xs), *[tuple(e) for e in out]))
 
 

@@ -77,7 +77,7 @@ def test_sensitivities_agree_with_central_differences(cell):
 
 
 def test_sweep_continuation_equals_cold_evaluations(cell):
-    """A Stokes sweep (predictor-corrector along ln St) reaches the same roots, profiles and
+    """A Stokes sweep (predictor-corrector along 1/St) reaches the same roots, profiles and
     Jacobians as independent cold evaluations; the Hermite predictor is the start of every
     member after the second, and the chord corrector (no Newton-Krylov fallback) converges
     without refactorising."""
@@ -154,7 +154,7 @@ def test_hermite_predictor_is_exact_on_cubic_paths():
         # dY/du: the derivative along e only (the state depends on s alone)
         dY = np.stack([(B + 2 * C * s_ + 3 * D * s_**2) * e[i] for i in range(2)])
         dz = np.stack([[(a + 2 * c * s_ + 3 * d * s_**2) * e[i]] for i in range(2)])
-        return forward._Root(u, Y, z, dY, dz, None)
+        return forward._Root(u, np.ones(2), Y, z, dY, dz, None)  # dp/du = 1
 
     u0 = np.array([0.3, -1.0])
     r0, r1 = root(u0), root(u0 + 0.5 * e)
