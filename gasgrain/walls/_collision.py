@@ -205,9 +205,10 @@ def friction_sums(a, b, c1, alpha, n_r, tangents=None):
     hand-written JVP, contracted with the tangents at the nodes). ``b, c1, alpha`` (one
     shape) may have size-1 axes along which ``a`` varies (the two signs of the contact angle,
     :func:`_psi_level`): the nodes, the Rice densities and the stick-slip switch, which
-    depend on them only, are then computed once for both (a quarter of a 2D residual). Each row (value or
-    tangent) is reduced over the nodes by its own product with the weights (a ``dot``), so
-    the rows are materialised and every node-level intermediate (Rice densities, truncated
+    depend on them only, are then computed once for both (XLA's count for the 2D residual
+    at 64 x 16 with the flat-wall change of :func:`wall_ratios`: 16.6 -> 10.0 Mflop). Each
+    row (value or tangent) is reduced over the nodes by its own product with the weights (a
+    ``dot``), so the rows are materialised and every node-level intermediate (Rice densities, truncated
     moments) is computed once per node. A stacked elementwise reduction (one kernel) made
     XLA recompute the whole node graph for every row: 2.4x slower for the values, 3.8x with
     tangents (36 x 2 x 24 contact angles, 32 nodes, 2-core CPU: 2.34 -> 0.96 ms and 4.91 ->
