@@ -211,8 +211,8 @@ def friction_sums(a, b, c1, alpha, n_r, tangents=None):
     ``dot``), so the rows are materialised and every node-level intermediate (Rice
     densities, truncated moments) is computed once per node. A stacked elementwise
     reduction (one kernel) made XLA recompute the whole node graph for every row: 2.4x
-    slower for the values, 3.8x with tangents (36 x 2 x 24 contact angles, 32 nodes, 2-core CPU: 2.34 -> 0.96 ms and 4.91 ->
-    1.28 ms), for some 5 % less compile time.
+    slower for the values, 3.8x with tangents (36 x 2 x 24 contact angles, 32 nodes, 2-core
+    CPU: 2.34 -> 0.96 ms and 4.91 -> 1.28 ms), for some 5 % less compile time.
     """
     t, w_r = legendre_unit(n_r)
     t = jnp.asarray(t).reshape((1,) * jnp.ndim(a) + (-1,))
