@@ -14,7 +14,9 @@ Measured in ONE run on one machine, after compilation (compile times reported ap
    log), each member a predictor-corrector continuation step from the previous ones
    (``forward.evaluate_batch`` of a 2D cell: tangent/Hermite predictor in 1/St, a chord
    corrector with the factorisation at the previous root), against 16 independent cold
-   evaluations (``forward.evaluate`` without a start: 1D guess, 2D Newton-Krylov, Jacobian).
+   evaluations (``forward.evaluate`` without a start: 1D guess, 2D Newton-Krylov, Jacobian),
+   both sides with the Jacobian of every parameter and again with that of the three P1 fit
+   parameters only (``wrt``: what ``sensitivity`` computes for its ``--params``).
    Target: >= 3x faster. The range stops at St = 30 because at St = 20 the cold solve of this
    cell fails (its 1D guess does not converge and the Stokes continuation takes minutes), so
    both sides compare the same 16 converged members. The two sides alternate round by round
@@ -78,6 +80,69 @@ def timed(f, repeats=3):
     return min(ts), out
 
 
+#: the Jacobian columns of the P1 fits (R_diss, k1, restitution): the sweep's second setting
+FIT3 = ("rdiss_scale", "k1", "e")
+
+
+def sweep_vs_cold(model, members, wrt, repeats):
+    """The warm sweep over ``members`` against their cold evaluations, both with the Jacobian
+    of ``wrt`` (None: every parameter). The two sides alternate round by round (one whole
+    sweep, then the cold evaluations), so a slow phase of the shared machine (timings here
+    drift by up to 40 % within a minute) falls on both alike; each side's time is its best
+    round, and the ratio of every round is kept."""
+    n = len(members)
+    batch = stack_params(members)
+    sw = forward.evaluate_batch(model, batch, progress=False, wrt=wrt)  # compiles
+    forward.evaluate(model, members[0], wrt=wrt)
+    t_sweep, t_sweep_members = np.inf, np.full(n, np.inf)
+    t_members, cold, rounds, t_cold = np.full(n, np.inf), [None] * n, [], np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sw = forward.evaluate_batch(model, batch, progress=False, wrt=wrt)
+        t_round = time.perf_counter() - t0
+        t_sweep = min(t_sweep, t_round)
+        t_sweep_members = np.minimum(t_sweep_members, forward.LAST_SWEEP_MEMBER_S)
+        stats = list(forward.LAST_SWEEP)
+        t0 = time.perf_counter()
+        for k, p in enumerate(members):
+            t1 = time.perf_counter()
+            cold[k] = forward.evaluate(model, p, wrt=wrt)
+            t_members[k] = min(t_members[k], time.perf_counter() - t1)
+        t_cold_round = time.perf_counter() - t0
+        t_cold = min(t_cold, t_cold_round)
+        rounds.append(t_cold_round / t_round)
+    dy = max(float(np.max(np.abs(c.y - sw.y[k]))) for k, c in enumerate(cold))
+    djac = max(float(np.max(np.abs(a - b[k]))) for k, c in enumerate(cold)
+               for a, b in zip(jax.tree.leaves(c.jac), jax.tree.leaves(sw.jac)))
+    return dict(t_sweep=t_sweep, t_cold=t_cold, t_cold_members=float(t_members.sum()),
+                rounds=rounds, sweep_members=t_sweep_members, cold_members=t_members,
+                stats=stats, ok=bool(sw.ok.all()), ok_cold=all(bool(c.ok) for c in cold),
+                dy=dy, djac=djac, cold=cold)
+
+
+def sweep_lines(label, r, repeats):
+    """Markdown lines on one setting of :func:`sweep_vs_cold`."""
+    stats = r["stats"]
+    return [
+        f"**Sweep, Jacobian of {'every parameter' if label == 'all' else ', '.join(FIT3)}.** "
+        f"Round ratios (whole cold evaluations / whole sweep): "
+        f"{', '.join(f'{x:.2f}x' for x in r['rounds'])}; cold side as the sum of each "
+        f"member's best round {r['t_cold_members']:.2f} s "
+        f"({r['t_cold_members'] / r['t_sweep']:.2f}x).", "",
+        "Per member, best of the rounds [ms] (the sweep's members overlap on the device): "
+        f"sweep {np.round(1e3 * r['sweep_members']).astype(int).tolist()}, cold "
+        f"{np.round(1e3 * r['cold_members']).astype(int).tolist()}.", "",
+        f"All members converged: {r['ok']}; cold: {r['ok_cold']}; max |y_sweep - y_cold| = "
+        f"{r['dy']:.1e}, max |jac_sweep - jac_cold| = {r['djac']:.1e}. Members after the "
+        f"first (a cold evaluation): corrector iterations {[s_['steps'] for s_ in stats]}, "
+        f"GMRES iterations {[s_['gmres'] for s_ in stats]}, refactorisations "
+        f"{sum(s_['refreshes'] for s_ in stats)} in all, Hermite predictor "
+        f"{sum(s_['hermite'] for s_ in stats)} of {len(stats)} (median time to the "
+        f"corrector's convergence flag {np.median([s_['newton_s'] for s_ in stats]):.3f} s; "
+        "the Jacobian at the root runs behind it on the device).", "",
+    ]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cells", type=int, default=64)
@@ -114,46 +179,17 @@ def main(argv=None) -> int:
     res = fit.fit_profile(model, params, data, ["rdiss_scale"], init={"rdiss_scale": 1.3})
     t_fit = time.perf_counter() - t0
 
-    # 3. warm sweep vs cold evaluations over St (compiled by 1. and 2.; one untimed sweep)
+    # 3. warm sweep vs cold evaluations over St (compiled by 1. and 2.; one untimed sweep),
+    # with the Jacobian of every parameter and with that of the three P1 fits only
     St = np.geomspace(2000.0, 30.0, n_sweep)
     members = [set_values(params, ("stokes",), np.array([s])) for s in St]
-    batch = stack_params(members)
-    sw = forward.evaluate_batch(model, batch, progress=False)
-    t_sweep_whole, t_sweep_members = np.inf, np.full(n_sweep, np.inf)
-    t_members = np.full(n_sweep, np.inf)
-    cold = [None] * n_sweep
-    # the two sides alternate, one whole sweep and then the 16 cold evaluations per round, so
-    # a slow phase of the shared machine (timings here drift by up to 40 % within a minute)
-    # falls on both sides alike
-    round_ratios, t_cold_whole = [], np.inf
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        sw = forward.evaluate_batch(model, batch, progress=False)
-        t_round = time.perf_counter() - t0
-        t_sweep_whole = min(t_sweep_whole, t_round)
-        t_sweep_members = np.minimum(t_sweep_members, forward.LAST_SWEEP_MEMBER_S)
-        stats = list(forward.LAST_SWEEP)
-        t0 = time.perf_counter()
-        for k, p in enumerate(members):
-            t1 = time.perf_counter()
-            cold[k] = forward.evaluate(model, p)
-            t_members[k] = min(t_members[k], time.perf_counter() - t1)
-        t_cold_round = time.perf_counter() - t0
-        t_cold_whole = min(t_cold_whole, t_cold_round)
-        round_ratios.append(t_cold_round / t_round)
-    t_cold = float(t_members.sum())
-    ok_cold = all(bool(c.ok) for c in cold)
-    dy = max(float(np.max(np.abs(c.y - sw.y[k]))) for k, c in enumerate(cold))
-    djac = max(float(np.max(np.abs(a - b[k]))) for k, c in enumerate(cold)
-               for a, b in zip(jax.tree.leaves(c.jac), jax.tree.leaves(sw.jac)))
+    sweeps = {label: sweep_vs_cold(model, members, wrt, args.repeats)
+              for label, wrt in (("all", None), ("fit3", FIT3))}
+    full = sweeps["all"]
     root = forward._root_fn(model, "sqrtT_over_dU", forward.COUETTE)
-    t_root, _ = timed(lambda: root(members[-1], cold[-1].Y, cold[-1].z), args.repeats)
+    t_root, _ = timed(lambda: root(members[-1], full["cold"][-1].Y, full["cold"][-1].z),
+                      args.repeats)
     t_cold_solve, _ = timed(lambda: couette.solve_couette(model, members[-1]), args.repeats)
-    warm_steps = [s_["steps"] for s_ in stats]
-    warm_gmres = [s_["gmres"] for s_ in stats]
-    warm_refresh = sum(s_["refreshes"] for s_ in stats)
-    n_pred = sum(s_["predictor"] for s_ in stats)
-    newton_med = float(np.median([s_["newton_s"] for s_ in stats]))
 
     info = machine_info()
     rows = [
@@ -166,10 +202,13 @@ def main(argv=None) -> int:
          f"{res.iterations} ({res.n_forward_solves} solves, {t_fit:.1f} s)",
          f"{res.values[0]:.4f} +- {res.stderr[0]:.4f}", "<= 8",
          "yes" if res.iterations <= 8 and res.converged else "no"),
-        (f"{n_sweep} St (2000 ... 30) predictor-corrector sweep vs {n_sweep} cold evaluations",
-         f"{t_sweep_whole:.2f} s vs {t_cold_whole:.2f} s (best rounds)",
-         f"{t_cold_whole / t_sweep_whole:.2f}x", ">= 3x",
-         "yes" if t_cold_whole >= 3 * t_sweep_whole else "no"),
+        *[(f"{n_sweep} St (2000 ... 30) predictor-corrector sweep vs {n_sweep} cold "
+           f"evaluations, Jacobian of {what}",
+           f"{r['t_sweep']:.2f} s vs {r['t_cold']:.2f} s (best rounds)",
+           f"{r['t_cold'] / r['t_sweep']:.2f}x (median round {np.median(r['rounds']):.2f}x)",
+           ">= 3x", "yes" if r["t_cold"] >= 3 * r["t_sweep"] else "no")
+          for what, r in ((f"all {n_par} parameters", sweeps["all"]),
+                          ("rdiss_scale, k1, e (7 columns with St)", sweeps["fit3"]))],
     ]
     import subprocess
 
@@ -186,25 +225,10 @@ def main(argv=None) -> int:
         f"whole run {time.perf_counter() - t_all:.0f} s.", "",
         "| measurement | time | ratio / result | target | met |", "|---|---|---|---|---|",
         *[f"| {a} | {b} | {c} | {d} | {e} |" for a, b, c, d, e in rows], "",
-        f"Cold side as the sum of each member's best round: {t_cold:.2f} s "
-        f"(ratio {t_cold / t_sweep_whole:.2f}x). "
-        "Whole cold evaluations / whole sweep, round by round: "
-        f"{', '.join(f'{r:.2f}x' for r in round_ratios)} (median "
-        f"{float(np.median(round_ratios)):.2f}x).", "",
-        "Per member, best of the rounds [ms] (the sweep's overlap on the device): sweep "
-        f"{np.round(1e3 * t_sweep_members).astype(int).tolist()}, cold "
-        f"{np.round(1e3 * t_members).astype(int).tolist()}.", "",
-        f"Sweep: all members converged: {bool(sw.ok.all())}; cold: {ok_cold}; max "
-        f"|y_sweep - y_cold| = {dy:.1e}, max |jac_sweep - jac_cold| = {djac:.1e}. "
-        f"Fit converged: {res.converged} ({res.message}).", "",
-        f"Sweep members after the first (a cold evaluation): Newton steps "
-        f"{warm_steps} (cold solves take about 6 plus the 1D guess's), GMRES iterations "
-        f"{warm_gmres}, preconditioner refreshes {warm_refresh} in all, predictor chosen as "
-        f"the start {n_pred} of {len(stats)} times (Hermite, trusted without comparison, "
-        f"{sum(s_['hermite'] for s_ in stats)}). Median per member: until the corrector's "
-        f"convergence flag {newton_med:.3f} s (the Jacobian at the root runs behind it on the "
-        f"device; that program alone, best of {args.repeats}: {t_root:.3f} s; one cold solve "
-        f"{t_cold_solve:.3f} s).", "",
+        *[line for label, r in sweeps.items() for line in sweep_lines(label, r, args.repeats)],
+        f"Jacobian program at the root alone (all parameters), best of {args.repeats}: "
+        f"{t_root:.3f} s; one cold solve {t_cold_solve:.3f} s. Fit converged: "
+        f"{res.converged} ({res.message}).", "",
     ])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if not args.quick:

@@ -118,7 +118,8 @@ def fisher_map(model, params, names=("rdiss_scale", "e"), target: str = "rdiss_s
     members = [set_values(params, ("nu_mean", "stokes"), jnp.asarray([nu, s]))
                for nu in nus for s in st]
     pb = stack_params(members)
-    ev = forward.evaluate_batch(model, pb, chunk=chunk, progress=progress, backend=backend)
+    ev = forward.evaluate_batch(model, pb, chunk=chunk, progress=progress, backend=backend,
+                                wrt=forward.jacobian_choice(model, names))
     p = np.asarray(get_values(pb, names))
     J = np.asarray(jacobian_columns(ev.jac, names)) * p[:, None, :]
     F = fisher_information(ev.y, J, noise_rel, noise_abs)

@@ -104,7 +104,8 @@ def fig3_cases(model, params, nu_values=(0.05, 0.40), delta: float = 0.2, *,
         for f in (1.0, 1.0 + delta, 1.0 - delta):
             members.append(set_values(p, ("rdiss_scale",), jnp.asarray([R0 * f])))
     pb = stack_params(members)
-    ev = forward.evaluate_batch(model, pb, chunk=chunk, progress=progress, backend=backend)
+    ev = forward.evaluate_batch(model, pb, chunk=chunk, progress=progress, backend=backend,
+                                wrt=forward.jacobian_choice(model, ("rdiss_scale",)))
     S_all = np.asarray(jacobian_columns(ev.jac, ("rdiss_scale",)))[..., 0] * R0 / ev.y
     cases = []
     for k, nu in enumerate(nu_values):

@@ -9,7 +9,10 @@ side-wall fields in 2D only), by forward-mode implicit differentiation through
 (2D: the exact block factorisation across r at the root), one tangent solve per scalar
 parameter, never finite differences or an unrolled Newton loop.
 Computing all columns at once means one compiled program per model structure serves every
-choice of fitted or swept parameters, which matters because compiling dominates the run time.
+choice of fitted or swept parameters, which matters because compiling dominates the run time;
+``wrt`` (:func:`evaluate`, :func:`evaluate_batch`) restricts the columns where they cost run
+time, at the price of one more program per choice (:func:`jacobian_choice`: the 2D
+sensitivity sweeps, Fig. 3 and the design maps).
 
 Two compiled programs per model (cached on ``CouetteModel.key``):
 
@@ -71,7 +74,7 @@ from .parameters import stack_params
 
 
 __all__ = ["Backend", "COUETTE", "COUETTE_1D", "COUETTE_FIELDS", "Evaluation", "evaluate",
-           "evaluate_batch", "cold_chunk", "field_columns"]
+           "evaluate_batch", "cold_chunk", "field_columns", "jacobian_choice", "wrt_fields"]
 
 
 def _successful(info) -> jnp.ndarray:
@@ -152,14 +155,17 @@ class Evaluation(NamedTuple):
     steps: np.ndarray
 
 
-def _active_spec(model, params):
-    """Filter of the parameter fields that act in ``model``'s dimension."""
+def _active_spec(model, params, wrt=None):
+    """Filter of the parameter fields that act in ``model``'s dimension (and, with ``wrt``,
+    a tuple of field names from :func:`wrt_fields`, only those)."""
     names = set(active_names(model.dimensions))
+    if wrt is not None:
+        names &= set(wrt)
     return jax.tree_util.tree_map_with_path(
         lambda path, _: path[0].name in names, params)
 
 
-def _make_core(model, column, backend, warm):
+def _make_core(model, column, backend, warm, wrt=None):
     def f(params, Y0, z0):
         if warm:
             (Y, z), info = backend.steady_with_info(model, params, Y0, z0)
@@ -170,7 +176,7 @@ def _make_core(model, column, backend, warm):
 
     def core(params, Y0, z0):
         # tangents only for the fields that act (a 1D cell ignores the side walls)
-        diff, rest = eqx.partition(params, _active_spec(model, params))
+        diff, rest = eqx.partition(params, _active_spec(model, params, wrt))
         g = lambda d, Y0, z0: f(eqx.combine(d, rest), Y0, z0)  # noqa: E731
         jac, (y, Y, z, ok, steps) = jax.jacfwd(g, has_aux=True)(diff, Y0, z0)
         ok = ok & jnp.all(jnp.isfinite(y))
@@ -180,12 +186,12 @@ def _make_core(model, column, backend, warm):
 
 
 @functools.lru_cache(maxsize=16)
-def _warm_fn(model, column, backend):
-    return compilation.jit(_make_core(model, column, backend, warm=True))
+def _warm_fn(model, column, backend, wrt=None):
+    return compilation.jit(_make_core(model, column, backend, warm=True, wrt=wrt))
 
 
 @functools.lru_cache(maxsize=16)
-def _root_fn(model, column, backend):
+def _root_fn(model, column, backend, wrt=None):
     r"""Jitted ``(params, Y, z) -> (y, jac, dY, dz, lu)`` at a converged 2D root.
 
     Implicit function theorem (Griewank & Walther 2008, *Evaluating Derivatives*, §15.1):
@@ -199,7 +205,7 @@ def _root_fn(model, column, backend):
     pattern = kw.get("pattern")
 
     def run(params, Y, z):
-        diff, rest = eqx.partition(params, _active_spec(model, params))
+        diff, rest = eqx.partition(params, _active_spec(model, params, wrt))
         flat, unravel = ravel_pytree(diff)
 
         def F(Y_, z_, fl):
@@ -303,26 +309,26 @@ class _Root(NamedTuple):
     lu: Any
 
 
-def _flat_paths(model, params) -> list[str]:
+def _flat_paths(model, params, wrt=None) -> list[str]:
     """The continuation coordinate (:data:`gasgrain.scenes.couette.parameters.PATHS`: "log",
     "logit", "identity" or "inverse") of each entry of the flat active parameter vector
     (:func:`jax.flatten_util.ravel_pytree` order)."""
-    diff, _ = eqx.partition(params, _active_spec(model, params))
+    diff, _ = eqx.partition(params, _active_spec(model, params, wrt))
     out = []
     for path, leaf in jax.tree_util.tree_flatten_with_path(diff)[0]:
         out += [PATHS.get(path[0].name, "identity")] * int(np.size(leaf))
     return out
 
 
-def _path_coordinates(model, params):
+def _path_coordinates(model, params, wrt=None):
     r"""``(u, dp/du)`` of the flat active parameters in the sweeps' continuation coordinates
     (:data:`~gasgrain.scenes.couette.parameters.PATHS`: ``ln`` on (0, inf), ``logit`` on
     (0, 1), ``1/p`` for ``stokes``, in which the residual is affine); numpy, on the host (the
     :func:`jax.flatten_util.ravel_pytree` order, without its eager device operations)."""
-    diff, _ = eqx.partition(params, _active_spec(model, params))
+    diff, _ = eqx.partition(params, _active_spec(model, params, wrt))
     leaves = [np.ravel(np.asarray(x, dtype=float)) for x in jax.tree.leaves(diff)]
     p = np.concatenate(leaves) if leaves else np.zeros(0)
-    kind = np.array(_flat_paths(model, params))
+    kind = np.array(_flat_paths(model, params, wrt))
     log, logit, inv = kind == "log", kind == "logit", kind == "inverse"
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         u = np.where(log, np.log(p), np.where(logit, np.log(p) - np.log1p(-p),
@@ -389,11 +395,12 @@ def _predict(prev: _Root, prev2: _Root | None, u, info: dict | None = None):
                         np.asarray(hermite))
 
 
-def _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu=None, pending=None):
+def _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu=None, pending=None,
+             wrt=None):
     """The :class:`Evaluation` and :class:`_Root` at a converged state: the outputs of
     :func:`_root_fn` (``pending``: already dispatched for this state) fetched to the host."""
     if pending is None:
-        pending = _root_fn(model, column, backend)(params, Y, z)
+        pending = _root_fn(model, column, backend, wrt)(params, Y, z)
     y, jac, dY, dz, lu = pending
     # one transfer for everything the host needs (the state, tangents and factors stay on
     # the device for the next member of a sweep)
@@ -403,7 +410,7 @@ def _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu=None, pendi
     if not ok:
         return ev, None
     if u_dpdu is None:
-        u_dpdu = _path_coordinates(model, params)
+        u_dpdu = _path_coordinates(model, params, wrt)
     return ev, _root_record(u_dpdu, Y, z, dY, dz, lu)
 
 
@@ -438,7 +445,7 @@ def _fetch(pending: list) -> list:
     return out
 
 
-def _continuation_step(model, params, column, backend, prev, prev2, u_dpdu):
+def _continuation_step(model, params, column, backend, prev, prev2, u_dpdu, wrt=None):
     """One sweep member from the last roots ``prev``, ``prev2`` (predictor-corrector, module
     docstring): ``(_Pending, _Root)``, or ``(None, None)`` if the corrector failed.
 
@@ -454,7 +461,7 @@ def _continuation_step(model, params, column, backend, prev, prev2, u_dpdu):
     select = np.asarray(pred is not None and not how.get("hermite", False))
     t0 = time.perf_counter()
     chord, took = _chord_fn(model, backend)(params, Ya, za, prev.Y, prev.z, prev.lu, select)
-    root = _root_fn(model, column, backend)
+    root = _root_fn(model, column, backend, wrt)
     pending = root(params, chord.Y, chord.z)
     sol, chord_ok = chord, _converged(chord)
     if not chord_ok:  # Newton-Krylov from the chord's best iterate or the start
@@ -472,11 +479,11 @@ def _continuation_step(model, params, column, backend, prev, prev2, u_dpdu):
                                                                      dz, lu)
 
 
-def _evaluate_2d_full(model, params, Y0, z0, column, backend, host_params=None):
+def _evaluate_2d_full(model, params, Y0, z0, column, backend, host_params=None, wrt=None):
     """``(Evaluation, _Root or None)`` of a 2D cell: cold (robust solve) without a start,
     warm from ``(Y0, z0)``. ``host_params``: the same parameters as numpy leaves (their
     transforms are computed on the host)."""
-    u_dpdu = _path_coordinates(model, params if host_params is None else host_params)
+    u_dpdu = _path_coordinates(model, params if host_params is None else host_params, wrt)
     if Y0 is None:
         Y, z, ok = backend.robust(model, params)
         steps = -1
@@ -485,13 +492,13 @@ def _evaluate_2d_full(model, params, Y0, z0, column, backend, host_params=None):
         sol, _ = _newton_fn(model, backend)(params, Y0, z0, Y0, z0, _zero_lu(Y0, z0),
                                             jnp.asarray(True), jnp.asarray(False))
         Y, z, ok, steps = sol.Y, sol.z, _converged(sol), int(sol.steps)
-    return _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu)
+    return _at_root(model, params, Y, z, ok, steps, column, backend, u_dpdu, wrt=wrt)
 
 
-def _evaluate_2d(model, params, Y0, z0, column, backend) -> Evaluation:
+def _evaluate_2d(model, params, Y0, z0, column, backend, wrt=None) -> Evaluation:
     """2D: Newton-Krylov from ``(Y0, z0)`` (or the default guess, then the robust solve),
     then the implicit Jacobian at the root."""
-    return _evaluate_2d_full(model, params, Y0, z0, column, backend)[0]
+    return _evaluate_2d_full(model, params, Y0, z0, column, backend, wrt=wrt)[0]
 
 
 #: per warm sweep member of the last 2D sweeps (diagnostics for the benchmarks): Newton
@@ -502,8 +509,8 @@ LAST_SWEEP_MEMBER_S: list = []
 
 
 @functools.lru_cache(maxsize=16)
-def _cold_fn(model, column, backend, chunk):
-    core = _make_core(model, column, backend, warm=False)
+def _cold_fn(model, column, backend, chunk, wrt=None):
+    core = _make_core(model, column, backend, warm=False, wrt=wrt)
     return compilation.jit(jax.vmap(lambda p: core(p, None, None)))
 
 
@@ -521,9 +528,35 @@ def _take(ev: Evaluation, i) -> Evaluation:
     return Evaluation(*jax.tree.map(lambda a: a[i], tuple(ev)))
 
 
+def wrt_fields(names) -> tuple[str, ...] | None:
+    """The parameter fields of ``names`` (scalar names, vector fields or scene keys, as
+    :func:`inference.parameters.expand_names` reads them; ``k1_2`` means the field ``k1``),
+    sorted: the ``wrt`` of :func:`evaluate` and :func:`evaluate_batch`. None stays None
+    (every field that acts)."""
+    if names is None:
+        return None
+    from gasgrain.scenes.couette.parameters import row
+
+    from .parameters import expand_names
+
+    return tuple(sorted({row(n).name for n in expand_names(names)}))
+
+
+def jacobian_choice(model, names):
+    """The ``wrt`` a caller that needs the columns ``names`` only should pass: ``names`` on a
+    2D cell, whose tangent solves at the root cost in proportion to the columns (20 -> 7
+    parameters: the Jacobian at the root about 20 % cheaper at 64 x 16); None (every column)
+    in 1D, where one compiled program serving every choice costs less than the columns."""
+    return names if model.nz else None
+
+
 def evaluate(model, params, Y0=None, z0=None, *, column: str = "sqrtT_over_dU",
-             backend: Backend = COUETTE, chunk: int = 8) -> Evaluation:
+             backend: Backend = COUETTE, chunk: int = 8, wrt=None) -> Evaluation:
     """Profile and Jacobian at one parameter set (unbatched ``CouetteParams``).
+
+    ``wrt``: the parameters of the Jacobian (names as :func:`wrt_fields` reads them; default
+    every field that acts in the cell). Fewer columns cost less at every evaluation (2D:
+    fewer tangent solves at the root) but compile one more program per choice.
 
     Warm-started from ``(Y0, z0)`` when given. Otherwise, 1D: a cold solve (a chunk of copies
     of the batched program, so no extra compilation), and if that fails the backend's robust
@@ -533,26 +566,42 @@ def evaluate(model, params, Y0=None, z0=None, *, column: str = "sqrtT_over_dU",
     root (:func:`_root_fn`).
     Check ``ok`` in the result.
     """
+    wrt = wrt_fields(wrt)
     if model.nz:
-        return _evaluate_2d(model, params, Y0, z0, column, backend)
+        return _evaluate_2d(model, params, Y0, z0, column, backend, wrt)
     if Y0 is not None:
-        return _to_numpy(_warm_fn(model, column, backend)(params, jnp.asarray(Y0),
-                                                          jnp.asarray(z0)))
+        return _to_numpy(_warm_fn(model, column, backend, wrt)(params, jnp.asarray(Y0),
+                                                               jnp.asarray(z0)))
     ev = evaluate_batch(model, stack_params([params]), column=column, backend=backend,
-                        chunk=chunk, progress=False, repair=False)
+                        chunk=chunk, progress=False, repair=False, wrt=wrt)
     ev = _take(ev, 0)
     if not bool(ev.ok):
         Y, z, ok = backend.robust(model, params)
         if ok:
-            return evaluate(model, params, Y, z, column=column, backend=backend)
+            return evaluate(model, params, Y, z, column=column, backend=backend, wrt=wrt)
     return ev
 
 
-def _sweep(model, params_batch, n, column, backend, progress) -> Evaluation:
+def _varying_fields(host) -> set:
+    """Fields whose values differ along the batch (numpy leaves, leading batch axis)."""
+    out = set()
+    for path, leaf in jax.tree_util.tree_flatten_with_path(host)[0]:
+        a = np.asarray(leaf)
+        if a.shape[0] > 1 and not np.all(a == a[:1]):
+            out.add(path[0].name)
+    return out
+
+
+def _sweep(model, params_batch, n, column, backend, progress, wrt=None) -> Evaluation:
     """2D sweep: each member a continuation step from the last converged ones (predictor-
     corrector, module docstring; :func:`_continuation_step`); a member whose step fails is
-    solved cold. The members' outputs are fetched from the device at the end."""
+    solved cold. The members' outputs are fetched from the device at the end. With ``wrt``
+    the fields that vary along the batch are differentiated too (the predictor's tangents)
+    and then dropped from the Jacobians."""
     host = jax.tree.map(np.asarray, params_batch)
+    keep = wrt
+    if wrt is not None:
+        wrt = tuple(sorted(set(wrt) | (_varying_fields(host) & set(active_names(2)))))
     out, prev, prev2 = [], None, None
     LAST_SWEEP.clear()
     LAST_SWEEP_MEMBER_S.clear()
@@ -562,10 +611,10 @@ def _sweep(model, params_batch, n, column, backend, progress) -> Evaluation:
         p = jax.device_put(ph)  # one transfer for the member's jitted calls
         if prev is not None:
             ev, root = _continuation_step(model, p, column, backend, prev, prev2,
-                                          _path_coordinates(model, ph))
+                                          _path_coordinates(model, ph, wrt), wrt)
         if ev is None:
             ev, root = _evaluate_2d_full(model, p, None, None, column, backend,
-                                         host_params=ph)
+                                         host_params=ph, wrt=wrt)
         if root is not None:
             prev, prev2 = root, prev
         LAST_SWEEP_MEMBER_S.append(time.perf_counter() - t0)
@@ -577,17 +626,23 @@ def _sweep(model, params_batch, n, column, backend, progress) -> Evaluation:
         if not bool(ev.ok):
             ph = jax.tree.map(lambda a, i=i: np.asarray(a[i]), host)
             out[i] = _evaluate_2d_full(model, jax.device_put(ph), None, None, column, backend,
-                                       host_params=ph)[0]
+                                       host_params=ph, wrt=wrt)[0]
     if LAST_SWEEP_MEMBER_S:  # the final transfer belongs to the sweep's time
         LAST_SWEEP_MEMBER_S[-1] += time.perf_counter() - t0
-    return Evaluation(*jax.tree.map(lambda *xs: np.stack(xs), *[tuple(e) for e in out]))
+    ev = Evaluation(*jax.tree.map(lambda *xs: np.stack(xs), *[tuple(e) for e in out]))
+    if keep is not None:  # the Jacobian of the fields asked for only
+        jac = jax.tree_util.tree_map_with_path(
+            lambda path, x: x if path[0].name in keep else None, ev.jac)
+        ev = ev._replace(jac=jac)
+    return ev
 
 
 def _interp_params(a, b, t):
     return jax.tree.map(lambda x, y: (1 - t) * jnp.asarray(x) + t * jnp.asarray(y), a, b)
 
 
-def _repair(model, params_batch, ev, column, backend, min_step=1.0 / 16, progress=False):
+def _repair(model, params_batch, ev, column, backend, min_step=1.0 / 16, progress=False,
+            wrt=None):
     """Warm-started continuation for the members whose cold solve failed: each is solved from
     the nearest converged member (by index), along the straight line between the two
     parameter sets, with the step halved after a failed solve (down to ``min_step``)."""
@@ -608,7 +663,7 @@ def _repair(model, params_batch, ev, column, backend, min_step=1.0 / 16, progres
         while t < 1.0 and dt >= min_step:
             tn = min(1.0, t + dt)
             trial = evaluate(model, _interp_params(start, target, tn), Y, z, column=column,
-                             backend=backend)
+                             backend=backend, wrt=wrt)
             if bool(trial.ok):
                 t, Y, z, res = tn, trial.Y, trial.z, trial
             else:
@@ -633,8 +688,10 @@ def _repair(model, params_batch, ev, column, backend, min_step=1.0 / 16, progres
 
 def evaluate_batch(model, params_batch, *, column: str = "sqrtT_over_dU",
                    backend: Backend = COUETTE, chunk: int = 8, progress: bool = True,
-                   repair: bool = True, shard: bool = True) -> Evaluation:
+                   repair: bool = True, shard: bool = True, wrt=None) -> Evaluation:
     """Profiles and Jacobians for a batch of parameter sets (leading axis of every leaf).
+
+    ``wrt``: the parameters of the Jacobians, as in :func:`evaluate` (default: all that act).
 
     The batch is cut into chunks of :func:`cold_chunk` members (the last one padded by
     repeating its final member), each solved cold by one ``vmap``-ed call with its chunk axis
@@ -649,10 +706,11 @@ def evaluate_batch(model, params_batch, *, column: str = "sqrtT_over_dU",
     """
     leaves = jax.tree.leaves(params_batch)
     n = int(np.shape(leaves[0])[0])
+    wrt = wrt_fields(wrt)
     if model.nz:
-        return _sweep(model, params_batch, n, column, backend, progress)
+        return _sweep(model, params_batch, n, column, backend, progress, wrt)
     c = cold_chunk(chunk)
-    fn = _cold_fn(model, column, backend, c)
+    fn = _cold_fn(model, column, backend, c, wrt)
     pieces = []
     starts = list(range(0, n, c))
     host = jax.tree.map(np.asarray, params_batch)  # slice on the host: no eager device ops
@@ -665,5 +723,5 @@ def evaluate_batch(model, params_batch, *, column: str = "sqrtT_over_dU",
         pieces.append(jax.tree.map(lambda a: a[: min(c, n - s)], res))
     ev = Evaluation(*jax.tree.map(lambda *xs: np.concatenate(xs), *[tuple(p) for p in pieces]))
     if repair and not ev.ok.all() and ev.ok.any():
-        ev = _repair(model, params_batch, ev, column, backend, progress=progress)
+        ev = _repair(model, params_batch, ev, column, backend, progress=progress, wrt=wrt)
     return ev

@@ -126,7 +126,8 @@ def sensitivity_map(model, params, names, sweep_key: str | None = None, sweep_va
     names = expand_names(names)
     values = np.asarray([np.nan] if sweep_key is None else sweep_values, dtype=float)
     pb = sweep_params(params, sweep_key, values)
-    kw = dict(chunk=chunk, progress=progress, backend=backend)
+    kw = dict(chunk=chunk, progress=progress, backend=backend,
+              wrt=forward.jacobian_choice(model, names))
     ev = forward.evaluate_batch(model, pb, **kw)
     r = np.asarray(backend.observables(model, params, ev.Y[0], ev.z[0])["r_over_d"])
     S = _elasticities(ev, pb, names)

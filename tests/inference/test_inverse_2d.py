@@ -206,3 +206,28 @@ def test_measured_csv_outside_the_cell_exits_2_naming_the_column(tmp_path, capsy
     assert rc == 2 and col in err and "Traceback" not in err, err
     assert len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_jacobians_of_chosen_parameters_equal_those_of_all(cell):
+    """``wrt``: the Jacobian of the chosen fields only (k1 as a whole), equal to their columns
+    of the full Jacobian; a Stokes sweep with ``wrt`` also differentiates the swept field (its
+    predictor's tangents) but returns only the chosen ones, equal to cold evaluations."""
+    _, model, params = cell
+    assert forward.wrt_fields(["k1_2", "gas.rdiss_scale"]) == ("k1", "rdiss_scale")
+    full = forward.evaluate(model, params)
+    some = forward.evaluate(model, params, full.Y, full.z, wrt=["rdiss_scale", "k1_2"])
+    assert some.ok
+    names = {p[0].name for p, _ in jax.tree_util.tree_flatten_with_path(some.jac)[0]}
+    assert names == {"rdiss_scale", "k1"}
+    np.testing.assert_allclose(some.jac.rdiss_scale, full.jac.rdiss_scale, rtol=1e-10,
+                               atol=1e-14)
+    np.testing.assert_allclose(some.jac.k1, full.jac.k1, rtol=1e-10, atol=1e-14)
+    members = [set_values(params, ("stokes",), np.array([s])) for s in (200.0, 120.0, 70.0)]
+    sw = forward.evaluate_batch(model, stack_params(members), progress=False, wrt=["e"])
+    assert sw.ok.all() and all(s["chord_ok"] for s in forward.LAST_SWEEP)
+    assert [p[0].name for p, _ in jax.tree_util.tree_flatten_with_path(sw.jac)[0]] == ["e"]
+    for k, p in enumerate(members):
+        cold = forward.evaluate(model, p, wrt=["e"])
+        np.testing.assert_allclose(sw.y[k], cold.y, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(sw.jac.e[k], cold.jac.e, rtol=1e-6,
+                                   atol=1e-8 * np.abs(cold.jac.e).max())
