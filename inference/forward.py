@@ -700,9 +700,10 @@ def evaluate_batch(model, params_batch, *, column: str = "sqrtT_over_dU",
 
     A 2D cell is swept instead, in the batch's order: each member is a predictor-corrector
     continuation step from the last converged ones (module docstring; the first member cold,
-    see :func:`evaluate`): 2-4 Newton-Krylov steps without a new factorisation where a cold
-    2D solve takes ~6 and two; a failed step falls back to a cold solve. Order the batch
-    along a path (e.g. St descending) for the best predictions.
+    see :func:`evaluate`): 2-9 chord iterations on the previous root's factorisation (one
+    refactorisation where the predictor is poor) where a cold 2D solve takes ~6 Newton-Krylov
+    steps and two factorisations; a failed step falls back to Newton-Krylov, then to a cold
+    solve. Order the batch along a path (e.g. St descending) for the best predictions.
     """
     leaves = jax.tree.leaves(params_batch)
     n = int(np.shape(leaves[0])[0])
