@@ -209,25 +209,27 @@ def test_measured_csv_outside_the_cell_exits_2_naming_the_column(tmp_path, capsy
 
 
 def test_jacobians_of_chosen_parameters_equal_those_of_all(cell):
-    """``wrt``: the Jacobian of the chosen fields only (k1 as a whole), equal to their columns
-    of the full Jacobian; a Stokes sweep with ``wrt`` also differentiates the swept field (its
-    predictor's tangents) but returns only the chosen ones, equal to cold evaluations."""
+    """``wrt``: the Jacobian of the chosen fields only, equal to their columns of the full
+    Jacobian; a Stokes sweep with ``wrt`` also differentiates the swept field (its
+    predictor's tangents) but returns only the chosen ones, equal to cold evaluations. (One
+    more root program in all: every call below asks for (e, stokes).)"""
     _, model, params = cell
     assert forward.wrt_fields(["k1_2", "gas.rdiss_scale"]) == ("k1", "rdiss_scale")
+    assert forward.wrt_fields(["flow.stokes", "e"]) == ("e", "stokes")
     full = forward.evaluate(model, params)
-    some = forward.evaluate(model, params, full.Y, full.z, wrt=["rdiss_scale", "k1_2"])
+    some = forward.evaluate(model, params, full.Y, full.z, wrt=["e", "flow.stokes"])
     assert some.ok
     names = {p[0].name for p, _ in jax.tree_util.tree_flatten_with_path(some.jac)[0]}
-    assert names == {"rdiss_scale", "k1"}
-    np.testing.assert_allclose(some.jac.rdiss_scale, full.jac.rdiss_scale, rtol=1e-10,
-                               atol=1e-14)
-    np.testing.assert_allclose(some.jac.k1, full.jac.k1, rtol=1e-10, atol=1e-14)
+    assert names == {"e", "stokes"}
+    for f in ("e", "stokes"):
+        a, b = getattr(some.jac, f), getattr(full.jac, f)
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-14 * np.abs(b).max())
     members = [set_values(params, ("stokes",), np.array([s])) for s in (200.0, 120.0, 70.0)]
     sw = forward.evaluate_batch(model, stack_params(members), progress=False, wrt=["e"])
     assert sw.ok.all() and all(s["chord_ok"] for s in forward.LAST_SWEEP)
     assert [p[0].name for p, _ in jax.tree_util.tree_flatten_with_path(sw.jac)[0]] == ["e"]
     for k, p in enumerate(members):
-        cold = forward.evaluate(model, p, wrt=["e"])
+        cold = forward.evaluate(model, p, wrt=["e", "stokes"])
         np.testing.assert_allclose(sw.y[k], cold.y, rtol=0, atol=1e-8)
         np.testing.assert_allclose(sw.jac.e[k], cold.jac.e, rtol=1e-6,
                                    atol=1e-8 * np.abs(cold.jac.e).max())
