@@ -40,8 +40,8 @@ def balances(Y, z, params, model) -> dict:
     if model.nz:
         I = (slice(1, -1), slice(1, -1))  # noqa: E741
         vol = (we_c * dr)[:, None] * (model.dz / model.depth) * jnp.ones((1, model.nz))
-        F_w = -wall["S"][:, 1:-1]  # (2, nz): bumpy walls, solids
-        D_w = jnp.mean(wall["D"][:, 1:-1], axis=1)
+        F_w = -wall["S"]  # (2, nz): bumpy walls, solids
+        D_w = jnp.mean(wall["D"], axis=1)
     else:
         I = slice(1, -1)
         vol = jnp.asarray(g.volumes)

@@ -123,8 +123,9 @@ def residual_parts(Y, Lam, params, model):
         radial = jnp.concatenate([(lnp[0] - Lam)[None], dlogp])
 
     # wall rows: bumpy walls per z row, side walls per r column (signs as in 1D)
-    mom_r_bc = jnp.stack([sig_r[0] - wall["S"][0], sig_r[-1] + wall["S"][1]])[:, 1:-1]
-    en_r_bc = jnp.stack([q_r[0] - wall["Q"][0], -q_r[-1] - wall["Q"][1]])[:, 1:-1]
+    # (the bumpy-wall terms are on the nz interior z cells already)
+    mom_r_bc = jnp.stack([sig_r[0, 1:-1] - wall["S"][0], sig_r[-1, 1:-1] + wall["S"][1]])
+    en_r_bc = jnp.stack([q_r[0, 1:-1] - wall["Q"][0], -q_r[-1, 1:-1] - wall["Q"][1]])
     mom_z_bc = jnp.stack([sig_z[:, 0] - side["S"][0], sig_z[:, -1] + side["S"][1]], axis=1)[1:-1]
     en_z_bc = jnp.stack([q_z[:, 0] - side["Q"][0], -q_z[:, -1] - side["Q"][1]], axis=1)[1:-1]
     logT = jnp.log(s.T)

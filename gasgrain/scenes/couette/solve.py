@@ -416,8 +416,8 @@ class CouetteResult:
 def _post_record(model, params, Y, z) -> dict:
     """Flat record of what the scene driver reads from a converged state (one program):
     ``obs.*`` the observables (2D: fields), ``profile.*`` (2D) their depth averages,
-    ``wall.v`` / ``wall.T_w`` the bumpy walls' slip and temperature, ``side.v`` (2D) the side
-    walls' slip, ``balance.*`` the torque and power audit (:func:`.audit.balances`),
+    ``wall.v`` / ``wall.T_w`` the bumpy walls' slip and temperature (2D: per interior z
+    cell), ``side.v`` (2D) the side walls' slip, ``balance.*`` the torque and power audit (:func:`.audit.balances`),
     ``validity.r_diss`` Sangani's R_diss on the cells and ``validity.r_diss_ref`` at the end
     of its fit (what the validity checks read; here they cost no eager JAX operations)."""
     from ...closures import sangani
@@ -464,9 +464,7 @@ def _validity(scene, model, wall, prof, fields, r_diss=None):
     ``r_diss`` (``{"r_diss", "r_diss_ref"}`` of :func:`_post`, or None)."""
     from ..validity import assess_scene
 
-    v, T = np.asarray(wall["v"]), np.asarray(wall["T_w"])
-    if model.nz:
-        v, T = v[:, 1:-1], T[:, 1:-1]
+    v, T = np.asarray(wall["v"]), np.asarray(wall["T_w"])  # 2D: (2, nz) already
     xi = v / np.sqrt(T)
     return assess_scene(scene, prof, fields, wall_xi={"inner": xi[0], "outer": xi[1]},
                         **(r_diss or {}))
@@ -567,7 +565,7 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
     summary["warnings"] = validity.warnings
     summary["balances"] = post["balances"]
     if model.nz:
-        v = wall["v"][:, 1:-1]
+        v = wall["v"]  # (2, nz)
         summary["wall_slip_over_dU"] = dict(inner=float(v[0].mean()), outer=float(v[1].mean()))
         vs = post["side_v"][:, 1:-1]
         summary["side_wall_slip_over_dU"] = dict(bottom_max=float(np.abs(vs[0]).max()),

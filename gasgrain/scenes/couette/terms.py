@@ -191,30 +191,23 @@ def contact_kwargs(contact_model: str, params, bc) -> dict:
 
 
 def bumpy_wall_terms(model, params, s: CellState) -> dict:
-    """Inner (index 0) and outer (1) bumpy walls: arrays ``(2,)`` (1D) or ``(2, nz + 2)``
-    (2D; the corner columns, which no residual row reads, carry the wall ratios of their
-    neighbours in z)."""
+    """Inner (index 0) and outer (1) bumpy walls: arrays ``(2,)`` (1D) or ``(2, nz)`` (2D: the
+    interior z cells; the corner cells of the ghost columns have no wall rows, residual2d)."""
     w = wall_values(s, 0)
+    if w["u_w"].ndim > 1 and model.nz > 0 and w["u_w"].shape[1] == model.nz + 2:  # a grid
+        w = {k: a[:, 1:-1] for k, a in w.items()}
     u_in, u_out = wall_speeds(params)
     speeds = jnp.stack([u_in, u_out])
     v = w["u_w"] - speeds.reshape((2,) + (1,) * (w["u_w"].ndim - 1))
     with jax.named_scope("bumpy_walls"):
         xi = v / jnp.sqrt(w["T_w"])
-        # 2D: the wall rows of the corner cells (z ghosts) are copies (residual2d), so the
-        # quadrature runs on the nz interior cells only and the corners repeat their
-        # neighbours' ratios (2 of nz + 2 quadratures saved)
-        trim = xi.ndim > 1 and model.nz > 0 and xi.shape[1] == model.nz + 2  # a grid's walls
-        xq = xi[:, 1:-1] if trim else xi
-        bc = (lambda a: jnp.broadcast_to(a, xq.shape)) if xq.ndim > 1 else (lambda a: a)
+        bc = (lambda a: jnp.broadcast_to(a, xi.shape)) if xi.ndim > 1 else (lambda a: a)
         s_ratio, d_ratio = bumpy_wall_ratios(
-            xq, e_w=bc(params.e_w), theta_b=model.theta_b, mu_w=bc(params.mu_w),
+            xi, e_w=bc(params.e_w), theta_b=model.theta_b, mu_w=bc(params.mu_w),
             beta0_w=bc(params.beta0_w), friction=model.effects.bump_friction,
             large_slip=model.effects.large_slip,
             **contact_kwargs(model.bump_contact_model, params, bc),
         )
-        if trim:
-            s_ratio, d_ratio = (jnp.pad(a, ((0, 0), (1, 1)), mode="edge")
-                                for a in (s_ratio, d_ratio))
     return wall_exchange(w, v, s_ratio, d_ratio)
 
 
