@@ -417,9 +417,10 @@ def _post_record(model, params, Y, z) -> dict:
     """Flat record of what the scene driver reads from a converged state (one program):
     ``obs.*`` the observables (2D: fields), ``profile.*`` (2D) their depth averages,
     ``wall.v`` / ``wall.T_w`` the bumpy walls' slip and temperature (2D: per interior z
-    cell), ``side.v`` (2D) the side walls' slip, ``balance.*`` the torque and power audit (:func:`.audit.balances`),
-    ``validity.r_diss`` Sangani's R_diss on the cells and ``validity.r_diss_ref`` at the end
-    of its fit (what the validity checks read; here they cost no eager JAX operations)."""
+    cell), ``side.v`` (2D) the side walls' slip, ``balance.*`` the torque and power audit
+    (:func:`.audit.balances`), ``validity.r_diss`` Sangani's R_diss on the cells and
+    ``validity.r_diss_ref`` at the end of its fit (what the validity checks read; here they
+    cost no eager JAX operations)."""
     from ...closures import sangani
     from ..validity import RDISS_FIT_NU_MAX
 
