@@ -601,7 +601,8 @@ def _sweep(model, params_batch, n, column, backend, progress, wrt=None) -> Evalu
     host = jax.tree.map(np.asarray, params_batch)
     keep = wrt
     if wrt is not None:
-        wrt = tuple(sorted(set(wrt) | (_varying_fields(host) & set(active_names(2)))))
+        wrt = tuple(sorted(set(wrt) | (_varying_fields(host)
+                                       & set(active_names(model.dimensions)))))
     out, prev, prev2 = [], None, None
     LAST_SWEEP.clear()
     LAST_SWEEP_MEMBER_S.clear()
