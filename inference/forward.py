@@ -215,7 +215,10 @@ def _root_fn(model, column, backend, wrt=None):
         # part, a linear map, assembled by coloured products) and dF/dp (its p part)
         _, lin = jax.linearize(F, Y, z, flat)
         zY, zz, zp = jnp.zeros_like(Y), jnp.zeros_like(z), jnp.zeros_like(flat)
-        jac = _solver.structured_jacobian(lambda a, b, _: lin(a, b, zp), Y, z, None, pattern)
+        J_fn = lambda a, b, _: lin(a, b, zp)  # noqa: E731
+        if isinstance(fn, _solver.StructuredResidual):  # its dense and global rows alone
+            J_fn = _solver.StructuredResidual(J_fn, lambda a, b, _: fn.rows(a, b, params))
+        jac = _solver.structured_jacobian(J_fn, Y, z, None, pattern)
         eye = jnp.eye(flat.shape[0], dtype=flat.dtype)
         dF_loc, dF_glob = jax.vmap(lambda e: lin(zY, zz, e))(eye)
         # the factors and all P tangent columns from one block sweep (with A^{-1} C)

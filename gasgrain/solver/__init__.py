@@ -4,7 +4,8 @@ The solver knows only a residual ``fn(Y, z, args) -> (F_loc, F_glob)`` with loca
 ``Y`` of shape ``(n, m)`` (cells x fields, a three-point stencil) and global unknowns ``z`` of
 shape ``(k,)``; it never imports physics (STYLE §4.2).
 
-- ``structured_jacobian``: exact Jacobian by 3m coloured JVPs + k JVPs + k VJPs;
+- ``structured_jacobian``: exact Jacobian by 3m coloured JVPs + k JVPs + k VJPs (of the
+  dense and global rows alone for a ``StructuredResidual``);
 - ``block_tridiagonal``: block-Thomas LU, bordered Schur-complement and transposed solves;
 - ``newton``: damped Newton (Armijo line search, boxes, optional pseudo-transient continuation);
 - ``anderson``: chord iteration with a given factorisation, Anderson-accelerated (sweeps);
@@ -30,6 +31,7 @@ from .newton import (
 from .structured_jacobian import (
     BlockPattern as BlockPattern,
     BorderedBlockTridiagonal as BorderedBlockTridiagonal,
+    StructuredResidual as StructuredResidual,
     structured_jacobian as structured_jacobian,
     value_and_structured_jacobian as value_and_structured_jacobian,
 )
@@ -43,6 +45,7 @@ __all__ = [
     "BorderedBlockTridiagonal",
     "BorderedLU",
     "NewtonSolution",
+    "StructuredResidual",
     "factor_block_tridiagonal",
     "factor_bordered",
     "factor_bordered_solve",

@@ -48,10 +48,10 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._jit import filter_jit, trace_once
+from ._jit import filter_jit
 from .block_tridiagonal import BorderedLU, factor_bordered
 from .newton import RESULTS, NewtonSolution
-from .structured_jacobian import BlockPattern, structured_jacobian
+from .structured_jacobian import BlockPattern, structured_jacobian, trace_residual
 
 
 __all__ = ["solve_chord"]
@@ -75,7 +75,7 @@ def _mixing_weights(dR, r):
 
 @filter_jit
 def _solve(fn, Y0, z0, args, lu, opts, max_steps, depth, pattern, max_refreshes):
-    fn = trace_once(fn)
+    fn = trace_residual(fn)
     n, m = Y0.shape
     nm = n * m
     dtype = Y0.dtype

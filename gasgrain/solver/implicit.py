@@ -34,7 +34,7 @@ from jaxtyping import Array, Float
 
 from .block_tridiagonal import factor_bordered
 from .newton import NewtonSolution, solve_structured
-from .structured_jacobian import BorderedBlockTridiagonal, _assemble
+from .structured_jacobian import BorderedBlockTridiagonal, _assemble, rows_linearisation
 
 
 __all__ = ["steady_state", "implicit_root"]
@@ -89,8 +89,9 @@ def implicit_root(
             (k,) = z_.shape
             _, lin = jax.linearize(f, Y_, z_, dyn)
             zero_dyn = jax.tree.map(jnp.zeros_like, dyn)
+            rows_lin = rows_linearisation(fn, Y_, z_, eqx.combine(dyn, static))
             jac = _assemble(lambda t: lin(t[0], t[1], zero_dyn), n, m, k,
-                            jnp.result_type(Y_.dtype, z_.dtype), pattern)
+                            jnp.result_type(Y_.dtype, z_.dtype), pattern, rows_lin)
             dF_loc, dF_glob = lin(jnp.zeros_like(Y_), jnp.zeros_like(z_), ddyn)
         else:
             _, (dF_loc, dF_glob) = jax.jvp(lambda d: f(Y_, z_, d), (dyn,), (ddyn,))

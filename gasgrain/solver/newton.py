@@ -65,14 +65,16 @@ from typing import Any, Literal
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._jit import filter_jit, trace_once
+from ._jit import filter_jit
 
 from .block_tridiagonal import BorderedLU, factor_bordered
 from .gmres import GMRESResult, gmres
 from .structured_jacobian import (
-    BlockPattern, BorderedBlockTridiagonal, _assemble, value_and_structured_jacobian,
+    BlockPattern, BorderedBlockTridiagonal, _assemble, rows_linearisation, trace_residual,
+    value_and_structured_jacobian,
 )
 
 
@@ -153,9 +155,50 @@ def _dense_direction(fn, Y, z, args, shift):
     return (F[: n * m].reshape(n, m), F[n * m :]), (d[: n * m].reshape(n, m), d[n * m :])
 
 
-def _krylov_direction(fn, Y, z, args, shift, F_loc, F_glob, lu, refresh, pattern, kopts):
+def _linearization_template(fn, Y, z, args):
+    """The tree structure and leaf types of ``jax.linearize(fn(., ., args), Y, z)[1]``,
+    traced on the side (nothing enters the caller's program).
+
+    ``jax.linearize`` returns a ``Partial`` whose leaves are the linearisation's residuals
+    (the primal intermediates its tangent map needs) and whose structure holds that map's
+    jaxpr. The Newton-Krylov loop carries the leaves of the linearisation at its line-search
+    trial to the next step and rebuilds the map there with this structure, so the program
+    traces the residual once (its linearisation) instead of a residual for the trial and a
+    linearisation for the direction."""
+    leaves, tree = jax.tree.flatten(args)
+    is_arr = [isinstance(x, (jax.Array, np.ndarray, np.generic)) for x in leaves]
+    static = [None if a else x for a, x in zip(is_arr, leaves)]
+    out = {}
+
+    def leaves_of(Y_, z_, arrays):
+        it = iter(arrays)
+        a = jax.tree.unflatten(tree, [next(it) if f else s for f, s in zip(is_arr, static)])
+        _, lin = jax.linearize(lambda p, q: fn(p, q, a), Y_, z_)
+        lin_leaves, out["tree"] = jax.tree.flatten(lin)
+        return lin_leaves
+
+    avals = jax.eval_shape(leaves_of, Y, z, [x for f, x in zip(is_arr, leaves) if f])
+    return out["tree"], avals
+
+
+def _linearize_as(fn, Y, z, args, template):
+    """``fn(Y, z, args)`` and the leaves of its linearisation, checked against ``template``
+    (:func:`_linearization_template`)."""
+    F, lin = jax.linearize(lambda p, q: fn(p, q, args), Y, z)
+    lin_leaves = jax.tree.leaves(lin)
+    tree, avals = template
+    if (len(lin_leaves) != len(avals) or any(
+            jnp.shape(a) != b.shape or jnp.result_type(a) != b.dtype
+            for a, b in zip(lin_leaves, avals))):
+        raise AssertionError("the linearisation's residuals differ from its template's")
+    return F, lin_leaves
+
+
+def _krylov_direction(lin, rows_lin, Y, z, shift, F_loc, F_glob, lu, refresh, pattern, kopts):
     """Newton direction by GMRES preconditioned with the lagged factorisation ``lu``
     (refactorised first if ``refresh``, and once more if GMRES fails with a stale one).
+    ``lin(dY, dz)`` is the linearisation of the residual at ``(Y, z)``; ``rows_lin()`` that
+    of its dense and global rows alone, for the assembly (:func:`rows_linearisation`).
     Returns ``(dY, dz), lu, iterations, refactorisations, converged, last_iterations``."""
     n, m = Y.shape
     nm = n * m
@@ -166,10 +209,8 @@ def _krylov_direction(fn, Y, z, args, shift, F_loc, F_glob, lu, refresh, pattern
     def flat(a, b):
         return jnp.concatenate([a.ravel(), b])
 
-    _, lin = jax.linearize(lambda Y_, z_: fn(Y_, z_, args), Y, z)
-
     def refactor():  # the assembly reuses the linearisation of the GMRES operator
-        jac = _assemble(lambda t: lin(*t), n, m, z.shape[0], Y.dtype, pattern)
+        jac = _assemble(lambda t: lin(*t), n, m, z.shape[0], Y.dtype, pattern, rows_lin())
         return factor_bordered(jac.add_to_diagonal(shift))
 
     def matvec(v):
@@ -203,13 +244,15 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts, lu_
     # Every option in `opts` is a traced array: one compilation serves all option values.
     #
     # Program size (compile time) is dominated by the copies of the residual it contains. The
-    # residual is evaluated in ONE place, the line-search trial; for the structured solver
-    # that trial also assembles the Jacobian (one linearisation), which the next step then
-    # factorises, and the initial point is the trial of a zero first step. So the program
-    # holds one residual and one linearisation (plus GMRES's operator for "krylov").
+    # residual is evaluated in ONE place, the line-search trial, and the initial point is the
+    # trial of a zero first step. For the structured solver that trial also assembles the
+    # Jacobian (one linearisation), which the next step then factorises; for "krylov" it is
+    # the linearisation itself, whose residuals the loop carries to the next step's GMRES
+    # operator and preconditioner assembly. So the program holds one linearisation (and,
+    # "krylov", the applications of its tangent map).
     # The residual's Python code runs once: its jaxpr is shared by every use below (JVP,
     # transposes and batching then work on that jaxpr), and lowered once.
-    fn = trace_once(fn)
+    fn = trace_residual(fn)
     rtol, atol, min_step = opts["rtol"], opts["atol"], opts["min_step"]
     line_search, use_ptc, ptc_dt_max = opts["line_search"], opts["use_ptc"], opts["ptc_dt_max"]
     dtype = Y0.dtype
@@ -219,16 +262,23 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts, lu_
     krylov = linear_solver == "krylov"
     structured = linear_solver == "structured"
 
+    template = _linearization_template(fn, Y0, z0, args) if krylov else None
+
     def evaluate(Y, z):
-        """Residual at a trial point (and, structured, its Jacobian)."""
+        """Residual at a trial point and what the next direction needs there: the Jacobian
+        (structured), the leaves of the linearisation (krylov) or nothing (dense)."""
         if structured:
             return value_and_structured_jacobian(fn, Y, z, args, pattern)
+        if krylov:
+            return _linearize_as(fn, Y, z, args, template)
         return fn(Y, z, args), None
 
     # placeholders of the right shapes, built without tracing anything
     k = z0.shape[0]
     F0_loc, F0_glob = jnp.zeros_like(Y0), jnp.zeros_like(z0)
     jac0 = BorderedBlockTridiagonal.zeros(n, m, k, dtype) if structured else None
+    if krylov:  # the linearisation's residuals (placeholders until the first pass)
+        jac0 = [jnp.zeros(a.shape, a.dtype) for a in template[1]]
     lu0 = None
     if krylov:
         lu0 = BorderedLU.zeros(n, m, k, dtype) if lu_init is None else lu_init
@@ -258,7 +308,9 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts, lu_
             if krylov:
                 ko = dict(kopts, atol=lin_atol)
                 d, lu, its, nref, lin_ok, last_its = _krylov_direction(
-                    fn, Y, z, args, shift, F_loc, F_glob, lin["lu"], lin["refresh"], pattern, ko)
+                    jax.tree.unflatten(template[0], jac),
+                    lambda: rows_linearisation(fn, Y, z, args), Y, z, shift, F_loc, F_glob,
+                    lin["lu"], lin["refresh"], pattern, ko)
                 return d, (lu, its, nref, lin_ok, last_its)
             if linear_solver == "dense":
                 return _dense_direction(fn, Y, z, args, shift)[1], None
@@ -317,6 +369,8 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts, lu_
         Y, z, F_loc, F_glob = keep(Yt, Y), keep(zt, z), keep(Ft_loc, F_loc), keep(Ft_glob, F_glob)
         if structured:
             jac = jax.tree.map(keep, jac_t, jac)
+        elif krylov:  # a rejected trial ends the loop: its linearisation is never used
+            jac = jac_t
         step = step + (accept & ~first).astype(step.dtype)
         history = jnp.where(accept | first, history.at[step].set(fnew), history)
         converged = accept & jnp.where(first, fnew <= atol, (fnew <= ftol) | small)
@@ -346,7 +400,8 @@ def _solve(fn, Y0, z0, args, opts, max_steps, linear_solver, pattern, kopts, lu_
     result = RESULTS.where(done, result, RESULTS.max_steps_reached)
     return NewtonSolution(Y=Y, z=z, result=result, steps=step, residual_norm=fnorm,
                           residual_history=history, linear_iterations=lin["iters"],
-                          jacobian_refreshes=lin["refreshes"], jacobian=jac)
+                          jacobian_refreshes=lin["refreshes"],
+                          jacobian=jac if structured else None)
 
 
 def solve_structured(

@@ -45,6 +45,18 @@ coloured VJPs (rows of blocks ``i`` and ``i + 3`` touch disjoint blocks). A 2D `
 with a 5-point stencil needs ``C = 3 m_f + 1`` colours, independent of ``nz`` (Curtis, Powell &
 Reid 1974; Coleman & Moré 1983, SIAM J. Numer. Anal. 20, 187).
 
+Rows assembled by reverse mode, alone (:class:`StructuredResidual`)
+------------------------------------------------------------------
+Transposing the linearisation of the whole residual for ``3 d + k`` rows transposes every
+term of it, although only the dense and global rows get a cotangent: it is the largest part
+of the assembly's program (71 of some 500 fused kernels of the 2D Newton-Krylov solver). A
+residual that also provides ``rows(Y, z, args) -> (F_loc[:, dense_rows], F_glob)``, the same
+rows computed on their own (typically a few cheap terms: a depth average, a volume mean), has
+those rows assembled by transposing the linearisation of ``rows`` instead; the forward
+products still come from the residual's own linearisation. ``rows`` must equal those rows of
+``fn`` (the tests compare the assembly with ``jax.jacfwd`` of ``fn``); with another pattern
+(``rows`` giving a number of dense rows other than the pattern's) it is not used.
+
 No physics here (STYLE §4.2: the solver knows only the residual).
 """
 
@@ -58,15 +70,50 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._jit import filter_jit
+from ._jit import filter_jit, trace_once
 
 
 __all__ = [
     "BlockPattern",
     "BorderedBlockTridiagonal",
+    "StructuredResidual",
     "structured_jacobian",
     "value_and_structured_jacobian",
 ]
+
+
+class StructuredResidual:
+    """A structured residual ``fn(Y, z, args) -> (F_loc, F_glob)`` with its dense and global
+    rows alone, ``rows(Y, z, args) -> (F_loc[:, pattern.dense_rows], F_glob)`` (module
+    docstring). Called like ``fn``; every solver of :mod:`gasgrain.solver` accepts it where it
+    accepts ``fn`` and then assembles those rows from ``rows``. Hashed by identity: build it
+    once per residual (compiled programs are cached on it)."""
+
+    __slots__ = ("fn", "rows", "__weakref__")
+
+    def __init__(self, fn: Callable, rows: Callable):
+        self.fn = fn
+        self.rows = rows
+
+    def __call__(self, Y, z, args=None):
+        return self.fn(Y, z, args)
+
+
+def trace_residual(fn):
+    """:func:`~gasgrain.solver._jit.trace_once` of a residual, keeping its ``rows``."""
+    if isinstance(fn, StructuredResidual):
+        return StructuredResidual(trace_once(fn.fn), trace_once(fn.rows))
+    return trace_once(fn)
+
+
+def rows_linearisation(fn, Y, z, args):
+    """The linearisation ``(dY, dz) -> (dense rows, dF_glob)`` of ``fn.rows`` at ``(Y, z)``
+    (None for a plain residual): what :func:`_assemble` transposes instead of the whole
+    residual."""
+    if not isinstance(fn, StructuredResidual):
+        return None
+    _, lin = jax.linearize(lambda a, b: fn.rows(a, b, args), Y, z)
+    return lambda t: lin(*t)
 
 
 class BorderedBlockTridiagonal(eqx.Module):
@@ -248,15 +295,16 @@ def value_and_structured_jacobian(
         return fn(Yz[0], Yz[1], args)
 
     (F_loc, F_glob), lin = jax.linearize(f, (Y, z))
-    jac = _assemble(lin, n, m, k, dtype, pattern)
+    jac = _assemble(lin, n, m, k, dtype, pattern, rows_linearisation(fn, Y, z, args))
     return (F_loc, F_glob), jac
 
 
-def _assemble(lin, n, m, k, dtype, pattern=None) -> BorderedBlockTridiagonal:
+def _assemble(lin, n, m, k, dtype, pattern=None, rows_lin=None) -> BorderedBlockTridiagonal:
     """The bordered block-tridiagonal Jacobian from the linearisation ``lin((dY, dz))`` of a
     structured residual: ONE vmapped forward product over all ``3 C + k`` seeds and ONE
-    vmapped transpose of ``lin`` over all ``3 d + k`` cotangents (the residual is traced
-    once, by the caller's ``jax.linearize``; nothing here re-traces it)."""
+    vmapped transpose over all ``3 d + k`` cotangents, of ``lin`` or, when given, of
+    ``rows_lin((dY, dz)) -> (dense rows (n, d), dF_glob)`` (:func:`rows_linearisation`; the
+    residual is traced once, by the caller's ``jax.linearize``; nothing here re-traces it)."""
     if pattern is None:
         pattern = dense_block_pattern(m)
     colours = jnp.asarray(pattern.colours)
@@ -292,12 +340,24 @@ def _assemble(lin, n, m, k, dtype, pattern=None) -> BorderedBlockTridiagonal:
     if d or k:
         # Reverse mode by transposing the SAME linearisation: 3 d coloured cotangents for the
         # dense rows (rows (i, a) with i = c mod 3 touch disjoint blocks) and k for dF_glob/dY.
-        lin_Y = lambda dY: lin((dY, jnp.zeros((k,), dtype)))  # noqa: E731
-        lin_T = jax.linear_transpose(lin_Y, jax.ShapeDtypeStruct((n, m), dtype))
         dense = jnp.asarray(pattern.dense_rows)
-        cot_loc = block_mask[:, None, :, None] * (
-            jnp.arange(m)[None, None, :] == dense[:, None, None])[None]
-        cot_loc = jnp.concatenate([cot_loc.reshape(3 * d, n, m), jnp.zeros((k, n, m), dtype)])
+        if rows_lin is not None:  # rows for another pattern (e.g. dense blocks): not used
+            rows_shape = jax.eval_shape(
+                rows_lin, (jax.ShapeDtypeStruct((n, m), dtype), jax.ShapeDtypeStruct((k,), dtype)))
+            if rows_shape[0].shape != (n, d):
+                rows_lin = None
+        if rows_lin is None:
+            lin_Y = lambda dY: lin((dY, jnp.zeros((k,), dtype)))  # noqa: E731
+            cot_loc = block_mask[:, None, :, None] * (
+                jnp.arange(m)[None, None, :] == dense[:, None, None])[None]
+            width = m
+        else:  # the dense rows and F_glob alone: a small transpose
+            lin_Y = lambda dY: rows_lin((dY, jnp.zeros((k,), dtype)))  # noqa: E731
+            cot_loc = block_mask[:, None, :, None] * jnp.eye(d, dtype=dtype)[None, :, None, :]
+            width = d
+        lin_T = jax.linear_transpose(lin_Y, jax.ShapeDtypeStruct((n, m), dtype))
+        cot_loc = jnp.concatenate([cot_loc.reshape(3 * d, n, width),
+                                   jnp.zeros((k, n, width), dtype)])
         cot_glob = jnp.concatenate([jnp.zeros((3 * d, k), dtype), jnp.eye(k, dtype=dtype)])
         (G_all,) = jax.vmap(lambda a, b: lin_T((a, b)))(cot_loc, cot_glob)
         if d:

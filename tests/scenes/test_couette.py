@@ -146,3 +146,30 @@ def test_continuation_matches_cold_solves():
         np.testing.assert_allclose(r.profile["sqrtT_over_dU"], cold.profile["sqrtT_over_dU"], rtol=1e-8)
     # warm starts take fewer Newton steps than the cold start
     assert swept[-1].summary["newton_iterations"] < cold.summary["newton_iterations"]
+
+
+def test_residual_rows_equal_the_residual_and_give_the_exact_jacobian():
+    """The 1D residual's ``rows`` (the global row alone, which the solvers transpose instead of
+    the whole residual) equal that row of the residual, and the assembled Jacobian equals
+    jax.jacfwd at a perturbed state (gas on, so every term is traced)."""
+    from gasgrain.solver import value_and_structured_jacobian
+
+    scene = load_scene("microgravity-cell-1d", ["geometry.cells=12", "flow.stokes=80"])
+    model, params = model_from_scene(scene), params_from_scene(scene)
+    fn = make_residual(model)
+    Y0, z0 = initial_guess(model, params)
+    Y = Y0 + 1e-2 * jax.random.normal(jax.random.PRNGKey(1), Y0.shape)
+    z = z0 + 0.05
+    dense, glob = fn.rows(Y, z, params)
+    assert dense.shape == (Y.shape[0], 0)
+    np.testing.assert_array_equal(glob, fn(Y, z, params)[1])
+    _, J = value_and_structured_jacobian(fn, Y, z, params)
+    n, m = Y.shape
+
+    def flat(v):
+        F_loc, F_glob = fn(v[: n * m].reshape(n, m), v[n * m:], params)
+        return jnp.concatenate([F_loc.ravel(), F_glob])
+
+    ref = jax.jacfwd(flat)(jnp.concatenate([Y.ravel(), z]))
+    np.testing.assert_allclose(J.to_dense(), ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    assert np.abs(np.asarray(J.row)).max() > 0

@@ -51,6 +51,33 @@ def test_generic_assembly_matches_jacfwd(n):
     np.testing.assert_allclose(J.to_dense(), ref, rtol=0, atol=1e-12)
 
 
+def _generic_rows(Y, z, args):
+    """The global rows of :func:`_generic` alone (no dense local rows)."""
+    return jnp.zeros((Y.shape[0], 0), Y.dtype), _generic(Y, z, args)[1]
+
+
+def test_structured_residual_assembles_the_global_rows_from_its_rows():
+    """A StructuredResidual's R is the transpose of its ``rows`` (not of the whole residual):
+    equal to jax.jacfwd when the rows are right, and visibly wrong when they are not."""
+    rng = np.random.default_rng(5)
+    n = 7
+    args = _generic_args(rng, n=n)
+    Y = jnp.asarray(rng.normal(size=(n, 3)))
+    z = jnp.asarray(rng.normal(size=(2,)))
+    ref = _dense_jacobian(_generic, Y, z, args)
+    fn = gs.StructuredResidual(_generic, _generic_rows)
+    (F_loc, F_glob), J = gs.value_and_structured_jacobian(fn, Y, z, args)
+    np.testing.assert_allclose(J.to_dense(), ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(F_glob, _generic(Y, z, args)[1], rtol=1e-14, atol=0)
+    # the rows are what the assembly differentiates: doubled rows give a doubled R only
+    wrong = gs.StructuredResidual(
+        _generic, lambda Y_, z_, a: jax.tree.map(lambda t: 2.0 * t, _generic_rows(Y_, z_, a)))
+    J2 = structured_jacobian(wrong, Y, z, args)
+    np.testing.assert_allclose(J2.row, 2.0 * J.row, rtol=1e-14, atol=0)
+    np.testing.assert_array_equal(J2.diag, J.diag)
+    np.testing.assert_array_equal(J2.corner, J.corner)
+
+
 def test_bvp_assembly_matches_jacfwd_and_value():
     n = 11
     Y0, z0 = bvp_guess(n)

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from .terms import (
-    CellState, bumpy_wall_terms, face_average, gas_viscosity, pure_gas_viscosity,
+    CellState, bumpy_wall_terms, cell_fraction_and_speed, face_average, gas_viscosity, pure_gas_viscosity,
     shear_estimate, source_terms, strain, wall_speeds,
 )
 
@@ -100,9 +100,7 @@ def residual_parts(Y, Lam, params, model):
             gas_bc = jnp.stack([s.ug[:2].mean() - u_in, s.ug[-2:].mean() - u_out])
             cols.append(jnp.concatenate([gas_bc[:1], -gas, gas_bc[1:]]))
             parts["tau"] = tau
-    with jax.named_scope("mean_solid_fraction"):
-        vol = g.volumes
-        glob = jnp.sum(s.nu[1:-1] * vol) / vol.sum() - params.nu_mean
+    glob = _mean_solid_fraction(model, params, s.nu)
     parts["F_loc"] = jnp.stack(cols, axis=1)
     parts["F_glob"] = glob[None]
     return parts
@@ -139,9 +137,19 @@ def ptc_mask(model):
     return jnp.stack(cols, axis=1)
 
 
+def _mean_solid_fraction(model, params, nu):
+    """The global row: the volume mean of ``nu`` over the interior cells minus ``nu_mean``."""
+    with jax.named_scope("mean_solid_fraction"):
+        vol = model.grid.volumes
+        return jnp.sum(nu[1:-1] * vol) / vol.sum() - params.nu_mean
+
+
 def make_residual(model):
     """``fn(Y, z, params) -> (F_loc, F_glob)`` for the structured solver, each equation
-    divided by a constant scale (from :func:`shear_estimate`, gradient-free)."""
+    divided by a constant scale (from :func:`shear_estimate`, gradient-free), as a
+    :class:`gasgrain.solver.StructuredResidual` whose ``rows`` is the global row alone (from
+    ``nu`` only): the solvers transpose that one term instead of the whole residual."""
+    from ...solver import StructuredResidual
 
     def fn(Y, z, params):
         T_ref, p_ref = shear_estimate(model, params)
@@ -149,7 +157,11 @@ def make_residual(model):
         parts = residual_parts(Y, z[0], params, model)
         return parts["F_loc"] / scales, parts["F_glob"]
 
-    return fn
+    def rows(Y, z, params):
+        nu, _ = cell_fraction_and_speed(Y.T, model)
+        return jnp.zeros((Y.shape[0], 0), Y.dtype), _mean_solid_fraction(model, params, nu)[None]
+
+    return StructuredResidual(fn, rows)
 
 
 def initial_guess(model, params):

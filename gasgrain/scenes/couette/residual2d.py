@@ -41,7 +41,7 @@ import jax.numpy as jnp
 
 from . import residual1d
 from .terms import (
-    CellState, bumpy_wall_terms, face_average, gas_viscosity, pure_gas_viscosity,
+    CellState, bumpy_wall_terms, cell_fraction_and_speed, face_average, gas_viscosity, pure_gas_viscosity,
     radial_column, shear_estimate, side_speed, side_wall_terms, source_terms, strain,
     wall_speeds,
 )
@@ -67,6 +67,27 @@ def _corner_copy(a):
     ])
 
 
+def _radial_balance(model, nu, u, lnp, Lam):
+    """The column-pressure rows ``(nr + 2,)``: ``ln p_0 - Lambda``, then the radial balance
+    at each face (module docstring)."""
+    g = model.grid
+    with jax.named_scope("radial_balance"):
+        dlogp = jnp.diff(lnp)
+        if model.effects.curvature:
+            nu_f, u_f = face_average(nu, 0)[:, 1:-1], face_average(u, 0)[:, 1:-1]
+            p_f = jnp.exp(face_average(lnp))
+            nu_u2 = jnp.mean(nu_f * u_f**2, axis=1)
+            dlogp = dlogp - jnp.asarray(g.centre_spacing) * nu_u2 / (jnp.asarray(g.faces) * p_f)
+        return jnp.concatenate([(lnp[0] - Lam)[None], dlogp])
+
+
+def _mean_solid_fraction(model, params, nu):
+    """The global row: the volume mean of ``nu`` over the interior cells minus ``nu_mean``."""
+    with jax.named_scope("mean_solid_fraction"):
+        vol = jnp.asarray(model.grid.volumes)[:, None] * model.dz * jnp.ones((1, model.nz))
+        return jnp.sum(nu[1:-1, 1:-1] * vol) / jnp.sum(vol) - params.nu_mean
+
+
 def residual_parts(Y, Lam, params, model):
     """All residual pieces and intermediate quantities (for balances and diagnostics)."""
     g, ef = model.grid, model.effects
@@ -76,7 +97,7 @@ def residual_parts(Y, Lam, params, model):
     wall = bumpy_wall_terms(model, params, s)
     side = side_wall_terms(model, params, s)
     col = lambda a: radial_column(a, 2)  # noqa: E731
-    rf, dr = jnp.asarray(g.faces), jnp.asarray(g.widths)
+    dr = jnp.asarray(g.widths)
     wm_f, wm_c = col(g.momentum_weight(g.faces)), col(g.momentum_weight(g.centres))
     we_f, we_c = col(g.energy_weight(g.faces)), col(g.energy_weight(g.centres))
     dz = model.dz
@@ -113,14 +134,7 @@ def residual_parts(Y, Lam, params, model):
     with jax.named_scope("equation_of_state"):
         eos = jnp.log(s.p) - lnp[:, None]
 
-    with jax.named_scope("radial_balance"):
-        dlogp = jnp.diff(lnp)
-        if ef.curvature:
-            nu_f, u_f = face_average(s.nu, 0)[:, 1:-1], face_average(s.u, 0)[:, 1:-1]
-            p_f = jnp.exp(face_average(lnp))
-            nu_u2 = jnp.mean(nu_f * u_f**2, axis=1)
-            dlogp = dlogp - jnp.asarray(g.centre_spacing) * nu_u2 / (rf * p_f)
-        radial = jnp.concatenate([(lnp[0] - Lam)[None], dlogp])
+    radial = _radial_balance(model, s.nu, s.u, lnp, Lam)
 
     # wall rows: bumpy walls per z row, side walls per r column (signs as in 1D)
     # (the bumpy-wall terms are on the nz interior z cells already)
@@ -151,9 +165,7 @@ def residual_parts(Y, Lam, params, model):
             ug_z = ug_z - side_speed(params)
             rows.append(_assemble(-gas, ug_r[:, 1:-1], ug_z[1:-1], _corner_copy(s.ug)))
             parts["tau_r"], parts["tau_z"] = tau_r, tau_z
-    with jax.named_scope("mean_solid_fraction"):
-        vol = jnp.asarray(g.volumes)[:, None] * dz * jnp.ones((1, model.nz))
-        glob = jnp.sum(s.nu[I] * vol) / jnp.sum(vol) - params.nu_mean
+    glob = _mean_solid_fraction(model, params, s.nu)
     parts["F_loc"] = model.pack(jnp.stack(rows), radial)
     parts["F_glob"] = glob[None]
     return parts
@@ -201,7 +213,11 @@ def ptc_mask(model):
 
 def make_residual(model):
     """``fn(Y, z, params) -> (F_loc (nr+2, M), F_glob (1,))``, each row divided by a constant
-    scale (:func:`equation_scales` at the shear estimate, gradient-free)."""
+    scale (:func:`equation_scales` at the shear estimate, gradient-free), as a
+    :class:`gasgrain.solver.StructuredResidual` whose ``rows`` are the radial-balance rows
+    (the pattern's dense rows, scale 1) and the global row computed alone, from ``nu`` and
+    ``u_s`` only: the solvers transpose those few terms instead of the whole residual."""
+    from ...solver import StructuredResidual
 
     def fn(Y, z, params):
         T_ref, p_ref = shear_estimate(model, params)
@@ -209,7 +225,13 @@ def make_residual(model):
         parts = residual_parts(Y, z[0], params, model)
         return parts["F_loc"] / scales, parts["F_glob"]
 
-    return fn
+    def rows(Y, z, params):
+        fields, lnp = model.unpack(Y)
+        nu, u = cell_fraction_and_speed(fields, model)
+        radial = _radial_balance(model, nu, u, lnp, z[0])
+        return radial[:, None], _mean_solid_fraction(model, params, nu)[None]
+
+    return StructuredResidual(fn, rows)
 
 
 def initial_guess(model, params, Y1=None, z1=None):

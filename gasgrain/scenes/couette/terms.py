@@ -54,6 +54,13 @@ def radial_column(a, ndim: int):
     return jnp.reshape(jnp.asarray(a), (-1,) + (1,) * (ndim - 1))
 
 
+def cell_fraction_and_speed(fields, model):
+    """Solid fraction ``nu = nu_max sigmoid(x_nu)`` and solids speed ``u_s`` of the unknowns
+    ``fields (m, ...)``, as :class:`CellState` decodes them (without the closures)."""
+    idx = {name: i for i, name in enumerate(model.fields)}
+    return model.nu_max * jax.nn.sigmoid(fields[idx["x_nu"]]), fields[idx["u_s"]]
+
+
 class CellState:
     """Primitive fields decoded from the unknowns, and the pointwise closures.
 
