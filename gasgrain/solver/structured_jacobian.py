@@ -68,6 +68,7 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._jit import filter_jit, trace_once
@@ -213,8 +214,13 @@ class BorderedBlockTridiagonal(eqx.Module):
         return jnp.concatenate([top, bottom], axis=0)
 
 
-class BlockPattern(eqx.Module):
+class BlockPattern:
     """Sparsity of the blocks of a block-tridiagonal Jacobian (module docstring).
+
+    A static value, like a shape: its arrays are read-only numpy integer arrays, the pattern
+    is hashed and compared by them (compiled programs are cached on it) and traced programs
+    use its entries as constants (the assembly's gathers and scatters then have constant
+    indices).
 
     Attributes
     ----------
@@ -228,9 +234,30 @@ class BlockPattern(eqx.Module):
         by reverse mode). Their ``candidates`` are ignored.
     """
 
-    colours: Array
-    candidates: Array
-    dense_rows: Array
+    __slots__ = ("colours", "candidates", "dense_rows", "_key")
+
+    def __init__(self, colours, candidates, dense_rows):
+        arrays = []
+        for name, a in (("colours", colours), ("candidates", candidates),
+                        ("dense_rows", dense_rows)):
+            a = np.array(a)
+            if not np.issubdtype(a.dtype, np.integer) and a.size:
+                raise TypeError(f"BlockPattern.{name} must hold integers, got {a.dtype}")
+            a = a.astype(np.int64)
+            a.setflags(write=False)
+            arrays.append(a)
+        self.colours, self.candidates, self.dense_rows = arrays
+        self._key = tuple((a.shape, a.tobytes()) for a in arrays)
+
+    def __hash__(self):
+        return hash(self._key)
+
+    def __eq__(self, other):
+        return isinstance(other, BlockPattern) and self._key == other._key
+
+    def __repr__(self):
+        m, C = self.candidates.shape
+        return f"BlockPattern(m={m}, colours={C}, dense_rows={self.dense_rows.tolist()})"
 
     @property
     def n_colours(self) -> int:
@@ -239,8 +266,6 @@ class BlockPattern(eqx.Module):
 
 def dense_block_pattern(m: int) -> BlockPattern:
     """The pattern of dense ``m x m`` blocks: one colour per unknown (the default)."""
-    import numpy as np
-
     return BlockPattern(
         colours=np.arange(m), candidates=np.tile(np.arange(m), (m, 1)),
         dense_rows=np.zeros((0,), int),
@@ -307,28 +332,31 @@ def _assemble(lin, n, m, k, dtype, pattern=None, rows_lin=None) -> BorderedBlock
     residual is traced once, by the caller's ``jax.linearize``; nothing here re-traces it)."""
     if pattern is None:
         pattern = dense_block_pattern(m)
-    colours = jnp.asarray(pattern.colours)
-    cand = jnp.asarray(pattern.candidates)
+    colours = pattern.colours
+    cand = pattern.candidates
     C = pattern.n_colours
     d = int(pattern.dense_rows.shape[0])
 
     # --- 3C coloured seeds (block colour i mod 3 x unknown colour c) and k seeds of z,
     # batched into one product with the linearisation.
-    cells = jnp.arange(n)
-    block_mask = (cells[None, :] % 3 == jnp.arange(3)[:, None]).astype(dtype)  # (3, n)
-    unk_mask = (colours[None, :] == jnp.arange(C)[:, None]).astype(dtype)  # (C, m)
-    seeds_Y = (block_mask[:, None, :, None] * unk_mask[None, :, None, :]).reshape(3 * C, n, m)
+    # (every index below is a constant of the program, numpy; the seeds are built in the
+    # program from small masks, not embedded as (3C + k, n, m) constants)
+    cells = np.arange(n)
+    block_mask = (cells[None, :] % 3 == np.arange(3)[:, None]).astype(dtype)  # (3, n)
+    unk_mask = (colours[None, :] == np.arange(C)[:, None]).astype(dtype)  # (C, m)
+    seeds_Y = (jnp.asarray(block_mask)[:, None, :, None]
+               * jnp.asarray(unk_mask)[None, :, None, :]).reshape(3 * C, n, m)
     seeds_Y = jnp.concatenate([seeds_Y, jnp.zeros((k, n, m), dtype)])
     seeds_z = jnp.concatenate([jnp.zeros((3 * C, k), dtype), jnp.eye(k, dtype=dtype)])
     out_loc, out_glob = jax.vmap(lambda a, b: lin((a, b)))(seeds_Y, seeds_z)
     out = out_loc[: 3 * C].reshape(3, C, n, m)  # [block colour, unknown colour c, block i, row a]
 
     # Scatter: entry [a, cand[a, c]] of block (i_eq, j_unk) is out[j_unk % 3, c, i_eq, a].
-    rows_a = jnp.broadcast_to(jnp.arange(m)[:, None], (m, C))
-    cols_b = jnp.where(cand >= 0, cand, m)  # -1 -> a dummy column m, dropped below
+    rows_a = np.broadcast_to(np.arange(m)[:, None], (m, C))
+    cols_b = np.where(cand >= 0, cand, m)  # -1 -> a dummy column m, dropped below
 
     def gather(i_eq, j_unk):
-        vals = out[(j_unk % 3)[:, None], jnp.arange(C)[None, :], i_eq[:, None], :]  # (b, C, m)
+        vals = out[(j_unk % 3)[:, None], np.arange(C)[None, :], i_eq[:, None], :]  # (b, C, m)
         vals = jnp.swapaxes(vals, 1, 2)  # (b, m rows, C)
         blk = jnp.zeros((i_eq.shape[0], m, m + 1), dtype)
         return blk.at[:, rows_a, cols_b].set(vals)[:, :, :m]
@@ -340,7 +368,7 @@ def _assemble(lin, n, m, k, dtype, pattern=None, rows_lin=None) -> BorderedBlock
     if d or k:
         # Reverse mode by transposing the SAME linearisation: 3 d coloured cotangents for the
         # dense rows (rows (i, a) with i = c mod 3 touch disjoint blocks) and k for dF_glob/dY.
-        dense = jnp.asarray(pattern.dense_rows)
+        dense = pattern.dense_rows
         if rows_lin is not None:  # rows for another pattern (e.g. dense blocks): not used
             rows_shape = jax.eval_shape(
                 rows_lin, (jax.ShapeDtypeStruct((n, m), dtype), jax.ShapeDtypeStruct((k,), dtype)))
@@ -349,14 +377,14 @@ def _assemble(lin, n, m, k, dtype, pattern=None, rows_lin=None) -> BorderedBlock
         if rows_lin is None:
             lin_Y = lambda dY: lin((dY, jnp.zeros((k,), dtype)))  # noqa: E731
             cot_loc = block_mask[:, None, :, None] * (
-                jnp.arange(m)[None, None, :] == dense[:, None, None])[None]
+                np.arange(m)[None, None, :] == dense[:, None, None])[None]
             width = m
         else:  # the dense rows and F_glob alone: a small transpose
             lin_Y = lambda dY: rows_lin((dY, jnp.zeros((k,), dtype)))  # noqa: E731
-            cot_loc = block_mask[:, None, :, None] * jnp.eye(d, dtype=dtype)[None, :, None, :]
+            cot_loc = block_mask[:, None, :, None] * np.eye(d, dtype=dtype)[None, :, None, :]
             width = d
         lin_T = jax.linear_transpose(lin_Y, jax.ShapeDtypeStruct((n, m), dtype))
-        cot_loc = jnp.concatenate([cot_loc.reshape(3 * d, n, width),
+        cot_loc = jnp.concatenate([jnp.asarray(cot_loc).reshape(3 * d, n, width),
                                    jnp.zeros((k, n, width), dtype)])
         cot_glob = jnp.concatenate([jnp.zeros((3 * d, k), dtype), jnp.eye(k, dtype=dtype)])
         (G_all,) = jax.vmap(lambda a, b: lin_T((a, b)))(cot_loc, cot_glob)

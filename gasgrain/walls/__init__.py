@@ -10,6 +10,8 @@ of wall collisions per unit area. The flux of fluctuation energy into the flow i
 - :mod:`~gasgrain.walls.bumpy`: bumpy moving boundaries (§6.1, [R]), any slip, optional
   bump friction.
 - :mod:`~gasgrain.walls.flat`: flat frictional side walls (§6.2).
+- :mod:`~gasgrain.walls.joint`: both at once, one frictional quadrature for the two (the
+  2D cell: one copy of the costliest graph in each compiled program).
 - ``contact_model`` of the frictional averages (§6.5): ``"translational_only"`` (spin
   neglected; the default for now) or ``"spin_fluctuation"`` (Maxwellian spin fluctuation of
   rotational temperature ``spin_ratio`` x T in the contact velocity).
@@ -25,6 +27,7 @@ from .bumpy import (
 )
 from ._contact import CONTACT_MODELS as CONTACT_MODELS, contact_spread as contact_spread
 from .flat import flat_wall_ratios as flat_wall_ratios
+from .joint import bumpy_and_flat_wall_ratios as bumpy_and_flat_wall_ratios
 from .johnson_jackson import (
     dilute_a1_coefficient as dilute_a1_coefficient,
     energy_flux as energy_flux,
@@ -41,6 +44,7 @@ __all__ = [
     "dissipation_coefficient",
     "slip_coefficient",
     "flat_wall_ratios",
+    "bumpy_and_flat_wall_ratios",
     "CONTACT_MODELS",
     "contact_spread",
     "dilute_a1_coefficient",

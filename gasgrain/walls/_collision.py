@@ -370,6 +370,122 @@ def wall_ratios(xi, theta_b, e, mu, beta0, scale=None, *, friction, n_psi, n_r, 
     return elementwise_jvp(ratios, ratios_jvp)(*args)
 
 
+def _joint_friction_sums(fins, n_r, t_fins=None):
+    """:func:`friction_sums` of several :func:`_psi_level` outputs ``fins`` (each ``(a, b, c1,
+    alpha)``, ``a`` of shape ``(B, s, P)`` with ``s`` = 2 contacts, or 1 for a flat wall) in
+    ONE call: every contact becomes a row of ``(N, 2)`` (``b, c1, alpha``: ``(N, 1)``, shared
+    by the two signs; a flat wall's one contact is duplicated, the two values equal), and the
+    sums are split back to each group's shape. Returns the list of ``(ft, dt)`` (and, with
+    tangents ``t_fins`` of the same layout, the list of their tangents)."""
+
+    def rows(x, s_pad):  # (B, s, P) -> (B P, s_pad)
+        B, s, P = x.shape
+        x = jnp.swapaxes(x, 1, 2).reshape(B * P, s)
+        return jnp.concatenate([x] * (s_pad // s), axis=1) if s < s_pad else x
+
+    def flatten(groups):
+        cols = []
+        for j in range(4):
+            pad = 2 if j == 0 else 1
+            cols.append(jnp.concatenate([rows(g[j], pad) for g in groups]))
+        return cols
+
+    shapes = [g[0].shape for g in fins]
+    sizes = np.cumsum([B * P for B, _, P in shapes])[:-1]
+    out = friction_sums(*flatten(fins), n_r,
+                        tangents=None if t_fins is None else flatten(t_fins))
+
+    def unflatten(pair):
+        res = []
+        for (B, s, P), ft, dt in zip(shapes, *(jnp.split(x, sizes) for x in pair)):
+            back = lambda x: jnp.swapaxes(x[:, :s].reshape(B, P, s), 1, 2)  # noqa: E731
+            res.append((back(ft), back(dt)))
+        return res
+
+    if t_fins is None:
+        return unflatten(out)
+    return unflatten(out[0]), unflatten(out[1])
+
+
+def joint_wall_ratios(groups, *, n_r):
+    r"""Several frictional :func:`wall_ratios` calls evaluated as one.
+
+    ``groups``: a sequence of ``(xi, theta_b, e, mu, beta0, scale, n_psi, flat)``, each with
+    1-D arrays of its own length (``scale`` may be None, the translational-only contact
+    velocity, which is then the spread 1). Returns the list of ``(S/N, D/N)`` of
+    ``wall_ratios(xi, theta_b, e, mu, beta0, scale, friction=True, n_psi=n_psi, n_r=n_r,
+    flat=flat)``, equal to them.
+
+    Why: the frictional node sums are the largest part of a Couette program (half the
+    operations of the 2D Newton-Krylov program's linearisation). Two walls with their own
+    calls (the bumpy and the flat side walls of the 2D cell) put two copies of that graph,
+    and of its partials, into every program; here one :func:`friction_sums` serves every
+    contact of every group (:func:`_joint_friction_sums`), inside one elementwise
+    ``custom_jvp`` (:func:`elementwise_jvp`) over the concatenated elements. A flat wall's
+    one contact is then evaluated twice (as the two signs of the contact angle, which
+    coincide at psi = 0).
+    """
+    groups = list(groups)
+    statics = [(int(g[6]), bool(g[7])) for g in groups]
+    lengths = [g[0].shape[0] for g in groups]
+    cuts = np.cumsum(lengths)[:-1]
+    with_scale = any(g[5] is not None for g in groups)
+    cols = [jnp.concatenate([g[j] for g in groups]) for j in range(5)]
+    if with_scale:
+        cols.append(jnp.concatenate(
+            [jnp.ones_like(g[0]) if g[5] is None else g[5] for g in groups]))
+
+    def split(p):
+        parts = [jnp.split(x, cuts) for x in p]
+        return [tuple(x[i] for x in parts) for i in range(len(groups))]
+
+    def ratios(*p):
+        gps = split(p)
+        fins = [_psi_level(*gp, n_psi=n_psi, flat=flat)[1]
+                for gp, (n_psi, flat) in zip(gps, statics)]
+        frs = _joint_friction_sums(fins, n_r)
+        s_out, d_out = [], []
+        for gp, fr, (n_psi, _) in zip(gps, frs, statics):
+            big_n, big_s, big_d = _combine(*gp[:5], n_psi, fr, *gp[5:])
+            s_out.append(big_s / big_n)
+            d_out.append(big_d / big_n)
+        return jnp.concatenate(s_out), jnp.concatenate(d_out)
+
+    def ratios_jvp(p, tp):
+        gps, tgps = split(p), split(tp)
+        fins, t_fins = [], []
+        for gp, tgp, (n_psi, flat) in zip(gps, tgps, statics):
+            fin, t_fin = jax.jvp(lambda *q, n=n_psi, f=flat: _psi_level(*q, n_psi=n, flat=f)[1],
+                                 gp, tgp)
+            fins.append(fin)
+            t_fins.append(t_fin)
+        frs, t_frs = _joint_friction_sums(fins, n_r, t_fins)
+        vals, tans = [[], []], [[], []]
+        for gp, tgp, fr, t_fr, (n_psi, _) in zip(gps, tgps, frs, t_frs, statics):
+            rows, t_rows = jax.jvp(
+                lambda x, th, ft, dt, *sc, n=n_psi: _psi_rows(x, th, n, (ft, dt), *sc),
+                (gp[0], gp[1]) + tuple(fr) + tuple(gp[5:]),
+                (tgp[0], tgp[1]) + tuple(t_fr) + tuple(tgp[5:]))
+            _, wt = legendre_unit(n_psi)
+            k = rows.shape[0]
+            sums = 0.5 * jnp.einsum("kbp,p->kb", jnp.concatenate([rows, t_rows]),
+                                    jnp.asarray(wt))
+
+            def post(*q):
+                big_n, big_s, big_d = _totals(*q)
+                return big_s / big_n, big_d / big_n
+
+            v, t = jax.jvp(post, (gp[0], gp[1], gp[2], sums[:k]),
+                           (tgp[0], tgp[1], tgp[2], sums[k:]))
+            for lst, x in zip(vals + tans, (*v, *t)):
+                lst.append(x)
+        return ((jnp.concatenate(vals[0]), jnp.concatenate(vals[1])),
+                (jnp.concatenate(tans[0]), jnp.concatenate(tans[1])))
+
+    s_all, d_all = elementwise_jvp(ratios, ratios_jvp)(*cols)
+    return list(zip(jnp.split(s_all, cuts), jnp.split(d_all, cuts)))
+
+
 def wall_average(xi, theta_b, e, mu, beta0, scale=None, *, friction, n_psi, n_r, flat=False):
     r"""Normal stress, shear and dissipation (units n m T, n m T^{3/2}) at slip ``xi``.
 

@@ -89,6 +89,17 @@ JENKINS_LOUGE_FACTOR = 0.375 * np.sqrt(3.0)  # (3/8) sqrt(3), JL97 Eq. 3 / MFiX
 MAXWELLIAN_FACTOR = np.sqrt(2.0 / np.pi)  # D/(N sqrt T) of the Maxwellian model at e_w = 0
 
 
+def quadrature_group(xi, *, e_w, mu_w, beta0_w, contact_model="translational_only",
+                     spin_ratio=None):
+    """``(shape, group)``: the inputs of the ``"quadrature"`` model of
+    :func:`flat_wall_ratios` as one group of :func:`gasgrain.walls.joint_wall_ratios` (the
+    collision average at theta_b = 0, one contact; flat 1-D arrays)."""
+    sr = 0.0 if spin_ratio is None else spin_ratio
+    shape, (xi_f, e_f, mu_f, b0_f, sr_f) = broadcast_flat(xi, e_w, mu_w, beta0_w, sr)
+    scale = contact_spread(contact_model, None if spin_ratio is None else sr_f, xi_f)
+    return shape, (xi_f, jnp.zeros_like(xi_f), e_f, mu_f, b0_f, scale, 1, True)
+
+
 @functools.partial(jax.jit, static_argnames=("model", "contact_model", "n_r"))
 def flat_wall_ratios(
     xi,
@@ -150,10 +161,10 @@ def flat_wall_ratios(
     shape, (xi_f, e_f, mu_f, b0_f, sr_f) = broadcast_flat(xi, e_w, mu_w, beta0_w, sr)
     if model != "sliding":
         scale = contact_spread(contact_model, None if spin_ratio is None else sr_f, xi_f)
-    if model == "quadrature":
-        zero = jnp.zeros_like(xi_f)
-        s, d = wall_ratios(xi_f, zero, e_f, mu_f, b0_f, scale, friction=True, n_psi=1, n_r=n_r,
-                           flat=True)
+    if model == "quadrature":  # (also joint_wall_ratios)
+        _, group = quadrature_group(xi, e_w=e_w, mu_w=mu_w, beta0_w=beta0_w,
+                                    contact_model=contact_model, spin_ratio=spin_ratio)
+        s, d = wall_ratios(*group[:6], friction=True, n_psi=1, n_r=n_r, flat=True)
     elif model == "sliding":
         sgn = xi_f / jnp.sqrt(xi_f * xi_f + sign_width * sign_width)
         s = mu_f * sgn

@@ -41,9 +41,8 @@ import jax.numpy as jnp
 
 from . import residual1d
 from .terms import (
-    CellState, bumpy_wall_terms, cell_fraction_and_speed, face_average, gas_viscosity, pure_gas_viscosity,
-    radial_column, shear_estimate, side_speed, side_wall_terms, source_terms, strain,
-    wall_speeds,
+    CellState, cell_fraction_and_speed, face_average, gas_viscosity, pure_gas_viscosity,
+    radial_column, shear_estimate, side_speed, source_terms, strain, wall_speeds, wall_terms,
 )
 
 
@@ -94,8 +93,7 @@ def residual_parts(Y, Lam, params, model):
     fields, lnp = model.unpack(Y)
     s = CellState(fields, model, params)
     src = source_terms(model, params, s)
-    wall = bumpy_wall_terms(model, params, s)
-    side = side_wall_terms(model, params, s)
+    wall, side = wall_terms(model, params, s)  # one frictional quadrature for both
     col = lambda a: radial_column(a, 2)  # noqa: E731
     dr = jnp.asarray(g.widths)
     wm_f, wm_c = col(g.momentum_weight(g.faces)), col(g.momentum_weight(g.centres))

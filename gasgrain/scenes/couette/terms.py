@@ -31,13 +31,13 @@ import jax.numpy as jnp
 
 from ...closures import koch_sangani, sangani
 from ...closures.friction import rotational_temperature_ratio
-from ...walls import bumpy_wall_ratios, flat_wall_ratios
+from ...walls import bumpy_and_flat_wall_ratios, bumpy_wall_ratios, flat_wall_ratios
 
 
 __all__ = [
     "CellState", "face_average", "strain", "wall_speeds", "side_speed", "relaxation_time",
     "gas_viscosity", "source_terms", "wall_values", "wall_exchange", "bumpy_wall_terms",
-    "side_wall_terms", "shear_estimate", "radial_column",
+    "side_wall_terms", "wall_terms", "shear_estimate", "radial_column", "cell_fraction_and_speed",
 ]
 
 
@@ -197,9 +197,9 @@ def contact_kwargs(contact_model: str, params, bc) -> dict:
                 spin_ratio=bc(rotational_temperature_ratio(params.e, params.mu_f)))
 
 
-def bumpy_wall_terms(model, params, s: CellState) -> dict:
-    """Inner (index 0) and outer (1) bumpy walls: arrays ``(2,)`` (1D) or ``(2, nz)`` (2D: the
-    interior z cells; the corner cells of the ghost columns have no wall rows, residual2d)."""
+def _bumpy_inputs(model, params, s: CellState):
+    """Wall values, slip ``v``, ``xi = v / sqrt(T)`` and the :func:`bumpy_wall_ratios`
+    keywords of the inner (index 0) and outer (1) bumpy walls."""
     w = wall_values(s, 0)
     if w["u_w"].ndim > 1 and model.nz > 0 and w["u_w"].shape[1] == model.nz + 2:  # a grid
         w = {k: a[:, 1:-1] for k, a in w.items()}
@@ -208,24 +208,25 @@ def bumpy_wall_terms(model, params, s: CellState) -> dict:
     v = w["u_w"] - speeds.reshape((2,) + (1,) * (w["u_w"].ndim - 1))
     with jax.named_scope("bumpy_walls"):
         xi = v / jnp.sqrt(w["T_w"])
-        bc = (lambda a: jnp.broadcast_to(a, xi.shape)) if xi.ndim > 1 else (lambda a: a)
-        s_ratio, d_ratio = bumpy_wall_ratios(
-            xi, e_w=bc(params.e_w), theta_b=model.theta_b, mu_w=bc(params.mu_w),
-            beta0_w=bc(params.beta0_w), friction=model.effects.bump_friction,
-            large_slip=model.effects.large_slip,
-            **contact_kwargs(model.bump_contact_model, params, bc),
-        )
-    return wall_exchange(w, v, s_ratio, d_ratio)
+    bc = (lambda a: jnp.broadcast_to(a, xi.shape)) if xi.ndim > 1 else (lambda a: a)
+    kw = dict(e_w=bc(params.e_w), theta_b=model.theta_b, mu_w=bc(params.mu_w),
+              beta0_w=bc(params.beta0_w), friction=model.effects.bump_friction,
+              large_slip=model.effects.large_slip,
+              **contact_kwargs(model.bump_contact_model, params, bc))
+    return w, v, xi, kw
 
 
-def side_wall_terms(model, params, s: CellState) -> dict:
-    """Bottom (index 0, z = 0) and top (1, z = H) flat side walls, arrays ``(2, nr + 2)``."""
+def _side_inputs(model, params, s: CellState):
+    """Wall values, slip, ``xi`` and the :func:`flat_wall_ratios` keywords of the bottom
+    (index 0, z = 0) and top (1, z = H) side walls."""
     w = wall_values(s, 1)
     v = w["u_w"] - side_speed(params)
     with jax.named_scope("side_walls"):
         xi = v / jnp.sqrt(w["T_w"])
         bc = lambda a: jnp.broadcast_to(a, xi.shape)  # noqa: E731  (flat.py needs equal ranks)
-        kw = {}
+        kw = dict(e_w=bc(params.e_sw), mu_w=bc(params.mu_sw), beta0_w=bc(params.beta0_sw),
+                  model=model.side_model,
+                  **contact_kwargs(model.side_contact_model, params, bc))
         if model.side_model == "sliding":
             # sgn(v) smoothed over the slip where the all-sticking stress (2/7)(1 + beta0)
             # sqrt(2/pi) xi / (1 + e) N (Jenkins 1992) reaches the Coulomb limit mu N: below
@@ -234,12 +235,36 @@ def side_wall_terms(model, params, s: CellState) -> dict:
             xi_stick = 3.5 * params.mu_sw * (1.0 + params.e_sw) / (
                 (1.0 + params.beta0_sw) * jnp.sqrt(2.0 / jnp.pi))
             kw["sign_width"] = jnp.maximum(xi_stick, 1e-2)
-        s_ratio, d_ratio = flat_wall_ratios(
-            xi, e_w=bc(params.e_sw), mu_w=bc(params.mu_sw), beta0_w=bc(params.beta0_sw),
-            model=model.side_model, **kw,
-            **contact_kwargs(model.side_contact_model, params, bc),
-        )
+    return w, v, xi, kw
+
+
+def bumpy_wall_terms(model, params, s: CellState) -> dict:
+    """Inner (index 0) and outer (1) bumpy walls: arrays ``(2,)`` (1D) or ``(2, nz)`` (2D: the
+    interior z cells; the corner cells of the ghost columns have no wall rows, residual2d)."""
+    w, v, xi, kw = _bumpy_inputs(model, params, s)
+    with jax.named_scope("bumpy_walls"):
+        s_ratio, d_ratio = bumpy_wall_ratios(xi, **kw)
     return wall_exchange(w, v, s_ratio, d_ratio)
+
+
+def side_wall_terms(model, params, s: CellState) -> dict:
+    """Bottom (index 0, z = 0) and top (1, z = H) flat side walls, arrays ``(2, nr + 2)``."""
+    w, v, xi, kw = _side_inputs(model, params, s)
+    with jax.named_scope("side_walls"):
+        s_ratio, d_ratio = flat_wall_ratios(xi, **kw)
+    return wall_exchange(w, v, s_ratio, d_ratio)
+
+
+def wall_terms(model, params, s: CellState) -> tuple[dict, dict]:
+    """``(bumpy_wall_terms, side_wall_terms)`` of the 2D cell, equal to them, with one
+    frictional collision average for the contacts of both walls
+    (:func:`gasgrain.walls.bumpy_and_flat_wall_ratios`): one copy of the costliest graph
+    in the compiled programs instead of two."""
+    wb, vb, xib, kwb = _bumpy_inputs(model, params, s)
+    ws, vs, xis, kws = _side_inputs(model, params, s)
+    with jax.named_scope("walls"):
+        (sb, db), (ss, ds) = bumpy_and_flat_wall_ratios(xib, kwb, xis, kws)
+    return wall_exchange(wb, vb, sb, db), wall_exchange(ws, vs, ss, ds)
 
 
 def shear_estimate(model, params):
