@@ -116,19 +116,24 @@ def test_no_root_fails_cleanly():
     assert float(sol.residual_norm) >= 1.0 - 1e-12  # |F| >= 1 everywhere
 
 
-def test_jit_and_vmap_over_args_equal_a_loop():
+@pytest.mark.parametrize("linear_solver", ["structured", "krylov"])
+def test_jit_and_vmap_over_args_equal_a_loop(linear_solver):
+    """Batched solves equal a loop (Newton-Krylov: its carried linearisation is batched)."""
     Y0, z0 = bvp_guess(N)
     targets = jnp.array([0.2, 0.4, 0.6])
     cs = jnp.array([1.0, 2.0, 4.0])
+    kw = dict(linear_solver=linear_solver)
+    if linear_solver == "krylov":
+        kw.update(krylov_rtol=1e-10)
 
     @jax.jit
     @jax.vmap
     def batched(t, c):
-        return solve_structured(bvp, Y0, z0, bvp_args(target=t, c=c))
+        return solve_structured(bvp, Y0, z0, bvp_args(target=t, c=c), **kw)
 
     sols = batched(targets, cs)
     for i in range(3):
-        ref = solve_structured(bvp, Y0, z0, bvp_args(target=targets[i], c=cs[i]))
+        ref = solve_structured(bvp, Y0, z0, bvp_args(target=targets[i], c=cs[i]), **kw)
         assert ref.result == OK and bool((sols.result == OK)[i])
         np.testing.assert_allclose(sols.Y[i], ref.Y, rtol=1e-12, atol=1e-13)
         np.testing.assert_allclose(sols.z[i], ref.z, rtol=1e-12, atol=1e-13)
