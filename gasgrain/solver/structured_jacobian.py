@@ -306,7 +306,8 @@ def value_and_structured_jacobian(
     Notes
     -----
     Uses ``3 C + k`` forward-mode products (one linearisation, vmapped; ``C = m`` for dense
-    blocks) and ``k`` (plus ``3 d`` for dense rows) reverse-mode products. With seeds :math:`S_{c,b}` = unit vector in field ``b`` on every cell
+    blocks) and ``k`` (plus ``3 d`` for dense rows) reverse-mode products. With seeds
+    :math:`S_{c,b}` = unit vector in field ``b`` on every cell
     :math:`j \equiv c \pmod 3`, the product :math:`(A S_{c,b})_i` equals column ``b`` of block
     :math:`A_{i,j}` for the unique :math:`j \in \{i-1,i,i+1\}` with :math:`j \equiv c`.
     """

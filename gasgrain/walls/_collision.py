@@ -333,49 +333,22 @@ def wall_ratios(xi, theta_b, e, mu, beta0, scale=None, *, friction, n_psi, n_r, 
     Without friction the (cheap) quadrature is differentiated by JAX directly (``scale``,
     the spread of the tangential contact velocity, then plays no role). ``flat``: a flat
     wall (``theta_b = 0``, ``n_psi = 1``), whose contacts at +psi and -psi coincide, so
-    the friction sums are computed for one of them (half the nodes).
+    the friction sums are computed for one of them (half the nodes). With friction: one group
+    of :func:`joint_wall_ratios`.
     """
-
-    def ratios(*p):
-        big_n, big_s, big_d = wall_average(*p, friction=friction, n_psi=n_psi, n_r=n_r,
-                                           flat=flat)
-        return big_s / big_n, big_d / big_n
-
-    args = (xi, theta_b, e, mu, beta0)
     if not friction:
-        return ratios(*args)
-    if scale is not None:  # None: translational contact velocity, the graph without scaling
-        args = args + (scale,)
-
-    def ratios_jvp(p, tp):
-        # psi-level inputs of the friction sums, their tangents by JAX (cheap) ...
-        fin, t_fin = jax.jvp(lambda *q: _psi_level(*q, n_psi=n_psi, flat=flat)[1], p, tp)
-        # ... the node sums with their hand-written JVP ...
-        fr, t_fr = friction_sums(*fin, n_r, tangents=t_fin)
-        # ... the psi-level rows by JAX, values and tangents in one reduction ...
-        rows, t_rows = jax.jvp(
-            lambda x, th, ft, dt, *sc: _psi_rows(x, th, n_psi, (ft, dt), *sc),
-            (p[0], p[1]) + tuple(fr) + tuple(p[5:]), (tp[0], tp[1]) + tuple(t_fr) + tuple(tp[5:]))
-        _, wt = legendre_unit(n_psi)
-        k = rows.shape[0]
-        sums = 0.5 * jnp.einsum("kbp,p->kb", jnp.concatenate([rows, t_rows]), jnp.asarray(wt))
-
-        # ... and the ratios, by JAX again
-        def post(*q):
-            big_n, big_s, big_d = _totals(*q)
-            return big_s / big_n, big_d / big_n
-
-        return jax.jvp(post, (p[0], p[1], p[2], sums[:k]), (tp[0], tp[1], tp[2], sums[k:]))
-
-    return elementwise_jvp(ratios, ratios_jvp)(*args)
+        big_n, big_s, big_d = wall_average(xi, theta_b, e, mu, beta0, friction=False,
+                                           n_psi=n_psi, n_r=n_r, flat=flat)
+        return big_s / big_n, big_d / big_n
+    return joint_wall_ratios([(xi, theta_b, e, mu, beta0, scale, n_psi, flat)], n_r=n_r)[0]
 
 
 def _joint_friction_sums(fins, n_r, t_fins=None):
     """:func:`friction_sums` of several :func:`_psi_level` outputs ``fins`` (each ``(a, b, c1,
     alpha)``, ``a`` of shape ``(B, s, P)`` with ``s`` = 2 contacts, or 1 for a flat wall) in
-    ONE call: every contact becomes a row of ``(N, 2)`` (``b, c1, alpha``: ``(N, 1)``, shared
-    by the two signs; a flat wall's one contact is duplicated, the two values equal), and the
-    sums are split back to each group's shape. Returns the list of ``(ft, dt)`` (and, with
+    ONE call: every contact becomes a row of ``(N, s_max)`` (``b, c1, alpha``: ``(N, 1)``,
+    shared by the signs; with a bumpy group, a flat wall's one contact is duplicated, the two
+    values equal), and the sums are split back to each group's shape. Returns the list of ``(ft, dt)`` (and, with
     tangents ``t_fins`` of the same layout, the list of their tangents)."""
 
     def rows(x, s_pad):  # (B, s, P) -> (B P, s_pad)
@@ -383,14 +356,16 @@ def _joint_friction_sums(fins, n_r, t_fins=None):
         x = jnp.swapaxes(x, 1, 2).reshape(B * P, s)
         return jnp.concatenate([x] * (s_pad // s), axis=1) if s < s_pad else x
 
+    shapes = [g[0].shape for g in fins]
+    s_max = max(s for _, s, _ in shapes)
+
     def flatten(groups):
         cols = []
         for j in range(4):
-            pad = 2 if j == 0 else 1
+            pad = s_max if j == 0 else 1
             cols.append(jnp.concatenate([rows(g[j], pad) for g in groups]))
         return cols
 
-    shapes = [g[0].shape for g in fins]
     sizes = np.cumsum([B * P for B, _, P in shapes])[:-1]
     out = friction_sums(*flatten(fins), n_r,
                         tangents=None if t_fins is None else flatten(t_fins))

@@ -123,7 +123,7 @@ def dissipation_coefficient(theta_b):
 def quadrature_group(xi, *, e_w, theta_b, mu_w, beta0_w, contact_model="translational_only",
                      spin_ratio=None, n_quad=24):
     """``(shape, group)``: the inputs of the frictional large-slip average of
-    :func:`bumpy_wall_ratios` as one group of :func:`gasgrain.walls.joint_wall_ratios`
+    :func:`bumpy_wall_ratios` as one group of ``walls._collision.joint_wall_ratios``
     (flat 1-D arrays, ``shape`` the broadcast shape of the inputs)."""
     sr = 0.0 if spin_ratio is None else spin_ratio
     shape, (xi_f, th_f, e_f, mu_f, b0_f, sr_f) = broadcast_flat(
@@ -256,16 +256,16 @@ def bumpy_wall_ratios(
         d = (1.0 - e_f) * np.sqrt(2.0 / np.pi) * dissipation_coefficient(th_f)
         return s.reshape(shape), d.reshape(shape)
 
-    if friction:
-        scale = contact_spread(contact_model, None if spin_ratio is None else sr_f, xi_f)
-    else:
-        scale = None
-    if friction and large_slip:  # the one frictional quadrature (also joint_wall_ratios)
+    if friction and large_slip:  # the inputs of quadrature_group (also bumpy_and_flat_...)
         _, group = quadrature_group(xi, e_w=e_w, theta_b=theta_b, mu_w=mu_w, beta0_w=beta0_w,
                                     contact_model=contact_model, spin_ratio=spin_ratio,
                                     n_quad=n_quad)
         s, d = wall_ratios(*group[:6], friction=True, n_psi=n_quad, n_r=n_r)
         return s.reshape(shape), d.reshape(shape)
+    if friction:
+        scale = contact_spread(contact_model, None if spin_ratio is None else sr_f, xi_f)
+    else:
+        scale = None
 
     def ratios(x):
         return wall_ratios(x, th_f, e_f, mu_f, b0_f, scale, friction=friction, n_psi=n_quad,

@@ -92,7 +92,7 @@ MAXWELLIAN_FACTOR = np.sqrt(2.0 / np.pi)  # D/(N sqrt T) of the Maxwellian model
 def quadrature_group(xi, *, e_w, mu_w, beta0_w, contact_model="translational_only",
                      spin_ratio=None):
     """``(shape, group)``: the inputs of the ``"quadrature"`` model of
-    :func:`flat_wall_ratios` as one group of :func:`gasgrain.walls.joint_wall_ratios` (the
+    :func:`flat_wall_ratios` as one group of ``walls._collision.joint_wall_ratios`` (the
     collision average at theta_b = 0, one contact; flat 1-D arrays)."""
     sr = 0.0 if spin_ratio is None else spin_ratio
     shape, (xi_f, e_f, mu_f, b0_f, sr_f) = broadcast_flat(xi, e_w, mu_w, beta0_w, sr)
@@ -161,7 +161,7 @@ def flat_wall_ratios(
     shape, (xi_f, e_f, mu_f, b0_f, sr_f) = broadcast_flat(xi, e_w, mu_w, beta0_w, sr)
     if model != "sliding":
         scale = contact_spread(contact_model, None if spin_ratio is None else sr_f, xi_f)
-    if model == "quadrature":  # (also joint_wall_ratios)
+    if model == "quadrature":  # the inputs of quadrature_group (also bumpy_and_flat_...)
         _, group = quadrature_group(xi, e_w=e_w, mu_w=mu_w, beta0_w=beta0_w,
                                     contact_model=contact_model, spin_ratio=spin_ratio)
         s, d = wall_ratios(*group[:6], friction=True, n_psi=1, n_r=n_r, flat=True)

@@ -135,15 +135,17 @@ def test_hard_cases_converge_or_fail_cleanly(overrides):
 def test_continuation_matches_cold_solves():
     from gasgrain.scenes.couette import continuation
 
-    scene = load_scene("microgravity-cell-dilute", ["geometry.cells=24", "effects.bump_friction=false"])
+    scene = load_scene("microgravity-cell-dilute",
+                       ["geometry.cells=24", "effects.bump_friction=false"])
     values = [200.0, 100.0, 50.0]
     swept = continuation(scene, "flow.stokes", values, progress=False)
     assert all(r.converged for r in swept)
     for v, r in zip(values, swept):
         cold = solve_scene(load_scene(
-            "microgravity-cell-dilute", ["geometry.cells=24", "effects.bump_friction=false", f"flow.stokes={v}"]
-        ))
-        np.testing.assert_allclose(r.profile["sqrtT_over_dU"], cold.profile["sqrtT_over_dU"], rtol=1e-8)
+            "microgravity-cell-dilute",
+            ["geometry.cells=24", "effects.bump_friction=false", f"flow.stokes={v}"]))
+        np.testing.assert_allclose(r.profile["sqrtT_over_dU"], cold.profile["sqrtT_over_dU"],
+                                   rtol=1e-8)
     # warm starts take fewer Newton steps than the cold start
     assert swept[-1].summary["newton_iterations"] < cold.summary["newton_iterations"]
 

@@ -31,8 +31,8 @@ import jax
 import jax.numpy as jnp
 
 from .terms import (
-    CellState, bumpy_wall_terms, cell_fraction_and_speed, face_average, gas_viscosity, pure_gas_viscosity,
-    shear_estimate, source_terms, strain, wall_speeds,
+    CellState, bumpy_wall_terms, cell_fraction_and_speed, face_average, gas_viscosity,
+    pure_gas_viscosity, shear_estimate, source_terms, strain, wall_speeds,
 )
 
 
