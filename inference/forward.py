@@ -215,12 +215,17 @@ def _root_fn(model, column, backend, wrt=None):
         # part, a linear map, assembled by coloured products) and dF/dp (its p part)
         _, lin = jax.linearize(F, Y, z, flat)
         zY, zz, zp = jnp.zeros_like(Y), jnp.zeros_like(z), jnp.zeros_like(flat)
-        J_fn = lambda a, b, _: lin(a, b, zp)  # noqa: E731
+        # its (Y, z) part and its p part as maps of their own: the linearisation of a linear
+        # map in some of its arguments holds the others as symbolic zeros, so neither part
+        # computes the other's (zero) contributions
+        lin_Yz = jax.linearize(lambda a, b: lin(a, b, zp), zY, zz)[1]
+        lin_p = jax.linearize(lambda e: lin(zY, zz, e), zp)[1]
+        J_fn = lambda a, b, _: lin_Yz(a, b)  # noqa: E731
         if isinstance(fn, _solver.StructuredResidual):  # its dense and global rows alone
             J_fn = _solver.StructuredResidual(J_fn, lambda a, b, _: fn.rows(a, b, params))
         jac = _solver.structured_jacobian(J_fn, Y, z, None, pattern)
         eye = jnp.eye(flat.shape[0], dtype=flat.dtype)
-        dF_loc, dF_glob = jax.vmap(lambda e: lin(zY, zz, e))(eye)
+        dF_loc, dF_glob = jax.vmap(lin_p)(eye)
         # the factors and all P tangent columns from one block sweep (with A^{-1} C)
         lu, x, w = _solver.factor_bordered_solve(jac, -jnp.moveaxis(dF_loc, 0, -1),
                                                  -dF_glob.T)
