@@ -65,7 +65,6 @@ from typing import Any, Literal
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Float, Int
 
 from ._jit import filter_jit
@@ -165,19 +164,16 @@ def _linearization_template(fn, Y, z, args):
     trial to the next step and rebuilds the map there with this structure, so the program
     traces the residual once (its linearisation) instead of a residual for the trial and a
     linearisation for the direction."""
-    leaves, tree = jax.tree.flatten(args)
-    is_arr = [isinstance(x, (jax.Array, np.ndarray, np.generic)) for x in leaves]
-    static = [None if a else x for a, x in zip(is_arr, leaves)]
+    dynamic, static = eqx.partition(args, eqx.is_array)
     out = {}
 
-    def leaves_of(Y_, z_, arrays):
-        it = iter(arrays)
-        a = jax.tree.unflatten(tree, [next(it) if f else s for f, s in zip(is_arr, static)])
+    def leaves_of(Y_, z_, dyn):
+        a = eqx.combine(dyn, static)
         _, lin = jax.linearize(lambda p, q: fn(p, q, a), Y_, z_)
         lin_leaves, out["tree"] = jax.tree.flatten(lin)
         return lin_leaves
 
-    avals = jax.eval_shape(leaves_of, Y, z, [x for f, x in zip(is_arr, leaves) if f])
+    avals = jax.eval_shape(leaves_of, Y, z, dynamic)
     return out["tree"], avals
 
 

@@ -348,8 +348,9 @@ def _joint_friction_sums(fins, n_r, t_fins=None):
     alpha)``, ``a`` of shape ``(B, s, P)`` with ``s`` = 2 contacts, or 1 for a flat wall) in
     ONE call: every contact becomes a row of ``(N, s_max)`` (``b, c1, alpha``: ``(N, 1)``,
     shared by the signs; with a bumpy group, a flat wall's one contact is duplicated, the two
-    values equal), and the sums are split back to each group's shape. Returns the list of ``(ft, dt)`` (and, with
-    tangents ``t_fins`` of the same layout, the list of their tangents)."""
+    values equal), and the sums are split back to each group's shape. Returns the list of
+    ``(ft, dt)`` (and, with tangents ``t_fins`` of the same layout, the list of their
+    tangents)."""
 
     def rows(x, s_pad):  # (B, s, P) -> (B P, s_pad)
         B, s, P = x.shape
@@ -426,6 +427,10 @@ def joint_wall_ratios(groups, *, n_r):
             d_out.append(big_d / big_n)
         return jnp.concatenate(s_out), jnp.concatenate(d_out)
 
+    def post(*q):  # the ratios from the psi means
+        big_n, big_s, big_d = _totals(*q)
+        return big_s / big_n, big_d / big_n
+
     def ratios_jvp(p, tp):
         gps, tgps = split(p), split(tp)
         fins, t_fins = [], []
@@ -445,11 +450,6 @@ def joint_wall_ratios(groups, *, n_r):
             k = rows.shape[0]
             sums = 0.5 * jnp.einsum("kbp,p->kb", jnp.concatenate([rows, t_rows]),
                                     jnp.asarray(wt))
-
-            def post(*q):
-                big_n, big_s, big_d = _totals(*q)
-                return big_s / big_n, big_d / big_n
-
             v, t = jax.jvp(post, (gp[0], gp[1], gp[2], sums[:k]),
                            (tgp[0], tgp[1], tgp[2], sums[k:]))
             for lst, x in zip(vals + tans, (*v, *t)):

@@ -247,6 +247,12 @@ def bumpy_wall_ratios(
     >>> float(s), round(float(d), 4)  # (1 - e) sqrt(2/pi) (pi/6)/sin(pi/6)
     (0.0, 0.1253)
     """
+    if friction and large_slip:  # one group of the frictional average (bumpy_and_flat_...)
+        shape, group = quadrature_group(xi, e_w=e_w, theta_b=theta_b, mu_w=mu_w,
+                                        beta0_w=beta0_w, contact_model=contact_model,
+                                        spin_ratio=spin_ratio, n_quad=n_quad)
+        s, d = wall_ratios(*group[:6], friction=True, n_psi=n_quad, n_r=n_r)
+        return s.reshape(shape), d.reshape(shape)
     sr = 0.0 if spin_ratio is None else spin_ratio
     shape, (xi_f, th_f, e_f, mu_f, b0_f, sr_f) = broadcast_flat(
         xi, theta_b, e_w, mu_w, beta0_w, sr)
@@ -256,12 +262,6 @@ def bumpy_wall_ratios(
         d = (1.0 - e_f) * np.sqrt(2.0 / np.pi) * dissipation_coefficient(th_f)
         return s.reshape(shape), d.reshape(shape)
 
-    if friction and large_slip:  # the inputs of quadrature_group (also bumpy_and_flat_...)
-        _, group = quadrature_group(xi, e_w=e_w, theta_b=theta_b, mu_w=mu_w, beta0_w=beta0_w,
-                                    contact_model=contact_model, spin_ratio=spin_ratio,
-                                    n_quad=n_quad)
-        s, d = wall_ratios(*group[:6], friction=True, n_psi=n_quad, n_r=n_r)
-        return s.reshape(shape), d.reshape(shape)
     if friction:
         scale = contact_spread(contact_model, None if spin_ratio is None else sr_f, xi_f)
     else:

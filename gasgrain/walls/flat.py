@@ -157,15 +157,16 @@ def flat_wall_ratios(
     >>> round(float(s), 6)
     0.1
     """
+    if model == "quadrature":  # one group of the frictional average (bumpy_and_flat_...)
+        shape, group = quadrature_group(xi, e_w=e_w, mu_w=mu_w, beta0_w=beta0_w,
+                                        contact_model=contact_model, spin_ratio=spin_ratio)
+        s, d = wall_ratios(*group[:6], friction=True, n_psi=1, n_r=n_r, flat=True)
+        return s.reshape(shape), d.reshape(shape)
     sr = 0.0 if spin_ratio is None else spin_ratio
     shape, (xi_f, e_f, mu_f, b0_f, sr_f) = broadcast_flat(xi, e_w, mu_w, beta0_w, sr)
     if model != "sliding":
         scale = contact_spread(contact_model, None if spin_ratio is None else sr_f, xi_f)
-    if model == "quadrature":  # the inputs of quadrature_group (also bumpy_and_flat_...)
-        _, group = quadrature_group(xi, e_w=e_w, mu_w=mu_w, beta0_w=beta0_w,
-                                    contact_model=contact_model, spin_ratio=spin_ratio)
-        s, d = wall_ratios(*group[:6], friction=True, n_psi=1, n_r=n_r, flat=True)
-    elif model == "sliding":
+    if model == "sliding":
         sgn = xi_f / jnp.sqrt(xi_f * xi_f + sign_width * sign_width)
         s = mu_f * sgn
         q = collision_factor * (3.5 * mu_f * mu_f * (1.0 + e_f) - (1.0 - e_f))
