@@ -38,6 +38,7 @@ import tempfile
 from pathlib import Path
 
 from .solver._jit import COMPILER_OPTIONS as _SOLVER_COMPILER_OPTIONS
+from .solver._jit import options_for
 
 
 __all__ = [
@@ -60,8 +61,10 @@ ENV_CACHE_DIR = "GASGRAIN_CACHE_DIR"
 ENV_NO_CACHE = "GASGRAIN_NO_CACHE"
 
 #: XLA options the solvers compile with (``gasgrain.solver._jit``): XLA:CPU's classic LLVM
-#: emitters, which compile these programs about 1.7x faster than its MLIR fusion emitters
-#: and run them as fast (``benchmarks/results/compile_stages.md``).
+#: emitters, which compile these programs about 1.7x faster than its MLIR fusion emitters,
+#: and LLVM's optimisation level 1 (6-12 % less compile time than XLA's default 3), both with
+#: equal solve times (``benchmarks/results/compile_stages.md``). The level is applied on the
+#: CPU only (:func:`gasgrain.solver._jit.options_for`).
 COMPILER_OPTIONS = dict(_SOLVER_COMPILER_OPTIONS)
 
 _MISS_PREFIX = "PERSISTENT COMPILATION CACHE MISS"
@@ -223,14 +226,32 @@ def jit(fun=None, **kwargs):
     if fun is None:
         return lambda f: jit(f, **kwargs)
     options = {**COMPILER_OPTIONS, **(kwargs.pop("compiler_options", None) or {})}
-    return jax.jit(fun, compiler_options=options, **kwargs)
+    return jax.jit(fun, compiler_options=options_for(jax.default_backend(), options), **kwargs)
+
+
+def _cpu_only() -> bool:
+    """Whether JAX can only run on the CPU here: ``JAX_PLATFORMS=cpu``, or no accelerator
+    plugin (CUDA, ROCm: ``jax_plugins`` entry points; TPU: ``libtpu``) is installed."""
+    import importlib.metadata
+    import importlib.util
+
+    if os.environ.get("JAX_PLATFORMS", "").strip().lower() == "cpu":
+        return True
+    try:
+        plugins = importlib.metadata.entry_points(group="jax_plugins")
+    except Exception:  # a broken distribution's metadata: assume an accelerator
+        return False
+    return not plugins and importlib.util.find_spec("libtpu") is None
 
 
 def use_fast_xla_flags() -> None:
     """Put :data:`COMPILER_OPTIONS` into ``XLA_FLAGS`` (every program of the process then
     compiles with them) unless the user set them there. Effective only before JAX starts its
-    backend (the command line calls it first thing)."""
+    backend (the command line calls it first thing), so the platform is not known yet: where
+    an accelerator plugin is installed (and ``JAX_PLATFORMS`` is not ``cpu``) the CPU-only
+    options are left out."""
     flags = os.environ.get("XLA_FLAGS", "")
-    extra = [f"--{k}={str(v).lower()}" for k, v in COMPILER_OPTIONS.items() if k not in flags]
+    options = COMPILER_OPTIONS if _cpu_only() else options_for("accelerator")
+    extra = [f"--{k}={str(v).lower()}" for k, v in options.items() if k not in flags]
     if extra:
         os.environ["XLA_FLAGS"] = " ".join([flags, *extra]).strip()

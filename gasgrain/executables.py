@@ -35,8 +35,8 @@ kernels are missing (jax 0.10, XLA:CPU).
 Contract: ``fn(*args)`` takes a pytree of arrays (every leaf a JAX or NumPy array) and
 returns a ``dict`` of arrays; the program is called with the flattened leaves. A stored
 program that cannot be read, loaded or run (truncated, another format, a kernel missing) is
-deleted and compiled again; a directory that cannot be written means the program is kept in memory only. Both are
-silent: they cost time, never a result.
+deleted and compiled again; a directory that cannot be written means the program is kept in
+memory only. Both are silent: they cost time, never a result.
 """
 
 from __future__ import annotations
@@ -201,7 +201,10 @@ class Program:
 
         from .compilation import note_compilation
 
-        lowered = jax.jit(flat, compiler_options=self.options or None).lower(*leaves)
+        from .solver._jit import options_for
+
+        options = options_for(jax.default_backend(), self.options)
+        lowered = jax.jit(flat, compiler_options=options or None).lower(*leaves)
         note_compilation()
         with _past_jax_cache() as fresh:
             exe = lowered.compile()

@@ -183,3 +183,33 @@ def test_no_cache_flag_is_accepted_before_and_after_the_subcommand(capsys):
     assert p.parse_args(["--no-cache", "solve", "x"]).no_cache
     assert p.parse_args(["solve", "x", "--no-cache"]).no_cache
     assert not p.parse_args(["solve", "x"]).no_cache
+
+
+# ------------------------------------------------------------------ compiler options by platform
+def test_cpu_only_options_are_left_to_xla_on_other_platforms(monkeypatch):
+    from gasgrain.solver._jit import options_for
+
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    level = "xla_backend_optimization_level"
+    assert options_for("cpu") == compilation.COMPILER_OPTIONS and level in options_for("cpu")
+    assert level not in options_for("gpu")
+    assert options_for("gpu")["xla_cpu_use_fusion_emitters"] is False  # ignored there
+    # a level the user put into XLA_FLAGS is not overridden by the compiler options
+    monkeypatch.setenv("XLA_FLAGS", f"--{level}=0")
+    assert level not in options_for("cpu")
+    assert "xla_cpu_use_fusion_emitters" in options_for("cpu")
+
+
+@pytest.mark.parametrize("cpu_only", [True, False])
+def test_fast_xla_flags_set_the_cpu_level_only_where_jax_runs_on_the_cpu(monkeypatch, cpu_only):
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    monkeypatch.setattr(compilation, "_cpu_only", lambda: cpu_only)
+    compilation.use_fast_xla_flags()
+    flags = os.environ["XLA_FLAGS"]
+    assert "--xla_cpu_use_fusion_emitters=false" in flags
+    assert ("--xla_backend_optimization_level=1" in flags) is cpu_only
+
+
+def test_jax_platforms_cpu_means_cpu_only(monkeypatch):
+    monkeypatch.setenv("JAX_PLATFORMS", "cpu")
+    assert compilation._cpu_only()

@@ -14,7 +14,10 @@ from pathlib import Path
 
 import pytest
 
+from gasgrain.compilation import COMPILER_OPTIONS
 
+
+_LEVEL = "xla_backend_optimization_level"
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("0[1-9]_*.ipynb"))
 TIMEOUT_S = 240
@@ -57,9 +60,12 @@ def test_notebook_executes(path, jax_cache):
     env = dict(os.environ)
     env.update(MPLBACKEND="Agg", JAX_COMPILATION_CACHE_DIR=str(jax_cache),
                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="1")
-    if "--xla_backend_optimization_level" not in env.get("XLA_FLAGS", ""):
-        env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") +
-                            " --xla_backend_optimization_level=0").strip()
+    # level 0 (fast compilation) unless the user chose one: the level conftest put into
+    # XLA_FLAGS (the command line's) is not a choice
+    ours = f"--{_LEVEL}={COMPILER_OPTIONS[_LEVEL]}"
+    flags = env.get("XLA_FLAGS", "").replace(ours, "")
+    if f"--{_LEVEL}" not in flags:
+        env["XLA_FLAGS"] = f"{flags} --{_LEVEL}=0".strip()
     proc = subprocess.run([sys.executable, "-c", _RUNNER, str(path)], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=TIMEOUT_S)
     assert proc.returncode == 0, proc.stderr[-4000:]

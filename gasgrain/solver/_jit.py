@@ -6,24 +6,44 @@ Why not ``equinox.filter_jit``: it cannot pass compiler options to XLA.
 Compiler options (:data:`COMPILER_OPTIONS`). XLA:CPU's newer MLIR "fusion emitters" spend
 most of the compile time of these programs (hundreds of small fused kernels on arrays of a
 few hundred elements); its classic LLVM emitters compile the same HLO about 1.7 times faster
-and the solves run as fast (``benchmarks/results/compile_stages.md``). The option is a field
-of XLA's ``DebugOptions``, ignored by other backends. It applies to the outermost ``jit`` of
-a program only: code that wraps the solvers in its own ``jax.jit`` passes
-``compiler_options=COMPILER_OPTIONS`` there (``gasgrain.compilation.jit`` does).
+and the solves run as fast (``benchmarks/results/compile_stages.md``). LLVM's optimisation
+level 1 instead of XLA's default 3: the LLVM part of the compilation (about 60 % of it here)
+takes 15-20 % less CPU time, the programs compile 6-12 % faster, and the solves run as fast
+(their arrays are too small for level 3's loop vectorisation to pay; level 0 compiles 1.7x
+faster but solves 2-3x slower). Both are fields of XLA's ``DebugOptions``. Other backends
+ignore the first; the second would set their LLVM level too, unmeasured there, so it is kept
+for XLA:CPU (:func:`options_for`). They apply to the outermost ``jit`` of a program only:
+code that wraps the solvers in its own ``jax.jit`` passes ``compiler_options=COMPILER_OPTIONS``
+there (``gasgrain.compilation.jit`` does).
 """
 
 from __future__ import annotations
 
 import functools
+import os
 from typing import Any
 
 import jax
 import numpy as np
 
 
-__all__ = ["COMPILER_OPTIONS", "filter_jit", "trace_once"]
+__all__ = ["COMPILER_OPTIONS", "filter_jit", "options_for", "trace_once"]
 
-COMPILER_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
+COMPILER_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False,
+                                    "xla_backend_optimization_level": 1}
+#: Options every XLA backend reads, measured on XLA:CPU only: other platforms keep XLA's own.
+_CPU_ONLY = ("xla_backend_optimization_level",)
+
+
+def options_for(platform: str, options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``options`` (default :data:`COMPILER_OPTIONS`) for a program compiled for ``platform``
+    (``"cpu"``, ``"gpu"``, ...): without those that ``XLA_FLAGS`` sets (the user's choice, or
+    the same values put there by :func:`gasgrain.compilation.use_fast_xla_flags`) and, on
+    another platform than the CPU, without those measured on XLA:CPU only."""
+    options = COMPILER_OPTIONS if options is None else options
+    flags = os.environ.get("XLA_FLAGS", "")
+    return {k: v for k, v in options.items()
+            if f"--{k}=" not in flags and (platform == "cpu" or k not in _CPU_ONLY)}
 
 
 def _is_array(x) -> bool:
@@ -64,9 +84,16 @@ def filter_jit(fun=None, *, compiler_options: dict[str, Any] | None = None):
         return fun(*args, **kwargs)
 
     # JAX accepts compiler options on the outermost jit only: a call under a trace (inside
-    # another jit, grad, vmap, ...) uses the plain jit, which is inlined there anyway
-    top = jax.jit(call, static_argnums=0, compiler_options=options or None)
+    # another jit, grad, vmap, ...) uses the plain jit, which is inlined there anyway. The
+    # outermost one is built at the first call, when the backend (its options) is known.
     nested = jax.jit(call, static_argnums=0)
+    tops = []
+
+    def top(static, dynamic):
+        if not tops:
+            opts = options_for(jax.default_backend(), options)
+            tops.append(jax.jit(call, static_argnums=0, compiler_options=opts or None))
+        return tops[0](static, dynamic)
 
     @functools.wraps(fun)
     def wrapper(*args, **kwargs):
