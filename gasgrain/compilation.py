@@ -30,6 +30,7 @@ write (JAX's documentation of ``jax.config.jax_compilation_cache_dir``).
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import shutil
@@ -221,12 +222,37 @@ def announce_compilation(what: str | None = None, stream=None) -> None:
 def jit(fun=None, **kwargs):
     """``jax.jit`` with :data:`COMPILER_OPTIONS` (for the outermost jit of a program that
     calls the solvers: JAX takes compiler options from the outermost jit only)."""
-    import jax
-
     if fun is None:
         return lambda f: jit(f, **kwargs)
     options = {**COMPILER_OPTIONS, **(kwargs.pop("compiler_options", None) or {})}
-    return jax.jit(fun, compiler_options=options_for(jax.default_backend(), options), **kwargs)
+    return _BackendJit(fun, options, kwargs)
+
+
+class _BackendJit:
+    """``jax.jit(fun, compiler_options=...)`` built at its first use (call, ``lower``,
+    ``trace``, ...), when the platform, hence :func:`options_for`, is known: decorating a
+    function at import time does not start the JAX backend (which would then ignore the
+    ``XLA_FLAGS`` that :func:`use_fast_xla_flags` sets later)."""
+
+    def __init__(self, fun, options, kwargs):
+        functools.update_wrapper(self, fun)
+        self._fun, self._options, self._kwargs, self._jit = fun, options, kwargs, None
+
+    def _jitted(self):
+        if self._jit is None:
+            import jax
+
+            opts = options_for(jax.default_backend(), self._options)
+            self._jit = jax.jit(self._fun, compiler_options=opts or None, **self._kwargs)
+        return self._jit
+
+    def __call__(self, *args, **kwargs):
+        return self._jitted()(*args, **kwargs)
+
+    def __getattr__(self, name):  # lower, trace, eval_shape, ...
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self._jitted(), name)
 
 
 def _cpu_only() -> bool:

@@ -213,3 +213,17 @@ def test_fast_xla_flags_set_the_cpu_level_only_where_jax_runs_on_the_cpu(monkeyp
 def test_jax_platforms_cpu_means_cpu_only(monkeypatch):
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")
     assert compilation._cpu_only()
+
+
+def test_compilation_jit_is_built_at_first_use():
+    """``compilation.jit`` at import time (inference's module-level programs) must not start
+    the JAX backend: the command line sets XLA_FLAGS after its imports."""
+    code = ("import inference.forward, inference.posterior\n"
+            "from jax._src import xla_bridge as xb\n"
+            "assert not xb.backends_are_initialized()\n"
+            "from gasgrain import compilation\n"
+            "f = compilation.jit(lambda x: 2 * x)\n"
+            "assert float(f(3.0)) == 6.0 and f.lower(1.0).compile() is not None\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parents[1], timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
