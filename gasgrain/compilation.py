@@ -63,9 +63,9 @@ ENV_NO_CACHE = "GASGRAIN_NO_CACHE"
 
 #: XLA options the solvers compile with (``gasgrain.solver._jit``): XLA:CPU's classic LLVM
 #: emitters, which compile these programs about 1.7x faster than its MLIR fusion emitters,
-#: and LLVM's optimisation level 1 (6-12 % less compile time than XLA's default 3), both with
-#: equal solve times (``benchmarks/results/compile_stages.md``). The level is applied on the
-#: CPU only (:func:`gasgrain.solver._jit.options_for`).
+#: and LLVM's optimisation level 1 (8-14 % less compile time than XLA's default 3, solves
+#: within 4 %; ``benchmarks/results/compile_stages.md``). The level is applied on the CPU
+#: only (:func:`gasgrain.solver._jit.options_for`).
 COMPILER_OPTIONS = dict(_SOLVER_COMPILER_OPTIONS)
 
 _MISS_PREFIX = "PERSISTENT COMPILATION CACHE MISS"
