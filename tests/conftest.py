@@ -8,8 +8,8 @@ from gasgrain import compilation  # noqa: E402
 
 # The tests compile with exactly the XLA flags of the command line (XLA:CPU's classic
 # emitters, LLVM optimisation level 1: README "Compilation"), so CI tests the code as users
-# run it. They compile faster than the optimisation level 0 the suite used before, and the solves
-# run 3-6 times faster.
+# run it. They compile faster than the optimisation level 0 the suite used before, and the
+# solves run 3-6 times faster.
 compilation.use_fast_xla_flags()
 
 import jax  # noqa: E402

@@ -17,10 +17,10 @@ import pytest
 from gasgrain.compilation import COMPILER_OPTIONS
 
 
-_LEVEL = "xla_backend_optimization_level"
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("0[1-9]_*.ipynb"))
 TIMEOUT_S = 240
+_LEVEL = "xla_backend_optimization_level"
 
 _RUNNER = r"""
 import json, sys

@@ -10,11 +10,13 @@ and the solves run as fast (``benchmarks/results/compile_stages.md``). LLVM's op
 level 1 instead of XLA's default 3: the LLVM part of the compilation (about 60 % of it here)
 takes 15-20 % less CPU time and the programs compile 8-14 % faster; the 1D solves run within
 4 % of level 3 (best of interleaved rounds; the rounds themselves vary by 20 %), the 2D ones
-as fast. Level 0 compiles 1.7x faster but solves 2-3x slower. Both are fields of XLA's ``DebugOptions``. Other backends
-ignore the first; the second would set their LLVM level too, unmeasured there, so it is kept
-for XLA:CPU (:func:`options_for`). They apply to the outermost ``jit`` of a program only:
-code that wraps the solvers in its own ``jax.jit`` passes ``compiler_options=COMPILER_OPTIONS``
-there (``gasgrain.compilation.jit`` does).
+as fast. Level 0 compiles 1.7x faster but solves 2-3x slower.
+
+Both options are fields of XLA's ``DebugOptions``. Other backends ignore the first; the
+second would set their LLVM level too, unmeasured there, so it is kept for XLA:CPU
+(:func:`options_for`). They apply to the outermost ``jit`` of a program only: code that
+wraps the solvers in its own ``jax.jit`` passes ``compiler_options=COMPILER_OPTIONS`` there
+(``gasgrain.compilation.jit`` does).
 """
 
 from __future__ import annotations
