@@ -13,7 +13,9 @@ at 24 x 8) it traces, lowers and compiles each stage of a steady solve on its ow
 - ``gmres`` (2D): one right-preconditioned GMRES solve with the JVP operator.
 
 Reported per stage: jaxpr equations (all nested jaxprs counted), trace, lower and XLA compile
-seconds, at the XLA optimisation level users run (no ``XLA_FLAGS``), persistent cache off.
+seconds, with the compiler options users get (each side's own
+``gasgrain.compilation.COMPILER_OPTIONS``, none where it has none; no ``XLA_FLAGS``),
+persistent cache off.
 "Before" is a checkout of the code before the change, "after" this tree, in ONE run on one
 machine, interleaved (``--repeats`` rounds, best of each): the machine is shared, so only the
 ratios mean something.
@@ -240,7 +242,8 @@ def main() -> None:
     lines = ["# Compile time and program size per stage (issue 14)", ""]
     lines += machine_markdown(info)
     lines += [f"- load average at the end: {tuple(round(x, 2) for x in load_end)}",
-              f"- best of {a.repeats} interleaved rounds; XLA default optimisation level; "
+              f"- best of {a.repeats} interleaved rounds; each side with its own "
+              "`COMPILER_OPTIONS` (none before they existed), no XLA_FLAGS; "
               "persistent cache off",
               "- the machine is shared with other jobs: absolute seconds are noise, compare "
               "the before/after ratios of the same run", ""]
