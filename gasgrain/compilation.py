@@ -30,7 +30,6 @@ write (JAX's documentation of ``jax.config.jax_compilation_cache_dir``).
 
 from __future__ import annotations
 
-import functools
 import logging
 import os
 import shutil
@@ -39,7 +38,7 @@ import tempfile
 from pathlib import Path
 
 from .solver._jit import COMPILER_OPTIONS as _SOLVER_COMPILER_OPTIONS
-from .solver._jit import options_for
+from .solver._jit import lazy_jit, options_for
 
 
 __all__ = [
@@ -225,34 +224,7 @@ def jit(fun=None, **kwargs):
     if fun is None:
         return lambda f: jit(f, **kwargs)
     options = {**COMPILER_OPTIONS, **(kwargs.pop("compiler_options", None) or {})}
-    return _BackendJit(fun, options, kwargs)
-
-
-class _BackendJit:
-    """``jax.jit(fun, compiler_options=...)`` built at its first use (call, ``lower``,
-    ``trace``, ...), when the platform, hence :func:`options_for`, is known: decorating a
-    function at import time does not start the JAX backend (which would then ignore the
-    ``XLA_FLAGS`` that :func:`use_fast_xla_flags` sets later)."""
-
-    def __init__(self, fun, options, kwargs):
-        functools.update_wrapper(self, fun)
-        self._fun, self._options, self._kwargs, self._jit = fun, options, kwargs, None
-
-    def _jitted(self):
-        if self._jit is None:
-            import jax
-
-            opts = options_for(jax.default_backend(), self._options)
-            self._jit = jax.jit(self._fun, compiler_options=opts or None, **self._kwargs)
-        return self._jit
-
-    def __call__(self, *args, **kwargs):
-        return self._jitted()(*args, **kwargs)
-
-    def __getattr__(self, name):  # lower, trace, eval_shape, ...
-        if name.startswith("_"):
-            raise AttributeError(name)
-        return getattr(self._jitted(), name)
+    return lazy_jit(fun, options, **kwargs)
 
 
 def _cpu_only() -> bool:

@@ -29,7 +29,7 @@ import jax
 import numpy as np
 
 
-__all__ = ["COMPILER_OPTIONS", "filter_jit", "options_for", "trace_once"]
+__all__ = ["COMPILER_OPTIONS", "filter_jit", "lazy_jit", "options_for", "trace_once"]
 
 COMPILER_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False,
                                     "xla_backend_optimization_level": 1}
@@ -46,6 +46,31 @@ def options_for(platform: str, options: dict[str, Any] | None = None) -> dict[st
     flags = os.environ.get("XLA_FLAGS", "")
     return {k: v for k, v in options.items()
             if f"--{k}=" not in flags and (platform == "cpu" or k not in _CPU_ONLY)}
+
+
+class lazy_jit:  # noqa: N801  (used like jax.jit)
+    """``jax.jit(fun, compiler_options=options_for(platform, options), **kwargs)`` built at
+    its first use (call, ``lower``, ``trace``, ...), when the platform is known: decorating a
+    function at import time does not start the JAX backend (which would then ignore the
+    ``XLA_FLAGS`` that :func:`gasgrain.compilation.use_fast_xla_flags` sets later)."""
+
+    def __init__(self, fun, options: dict[str, Any] | None = None, **kwargs):
+        functools.update_wrapper(self, fun)
+        self._fun, self._options, self._kwargs, self._jit = fun, options, kwargs, None
+
+    def _jitted(self):
+        if self._jit is None:
+            opts = options_for(jax.default_backend(), self._options)
+            self._jit = jax.jit(self._fun, compiler_options=opts or None, **self._kwargs)
+        return self._jit
+
+    def __call__(self, *args, **kwargs):
+        return self._jitted()(*args, **kwargs)
+
+    def __getattr__(self, name):  # lower, trace, eval_shape, ...
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self._jitted(), name)
 
 
 def _is_array(x) -> bool:
@@ -88,14 +113,8 @@ def filter_jit(fun=None, *, compiler_options: dict[str, Any] | None = None):
     # JAX accepts compiler options on the outermost jit only: a call under a trace (inside
     # another jit, grad, vmap, ...) uses the plain jit, which is inlined there anyway. The
     # outermost one is built at the first call, when the backend (its options) is known.
+    top = lazy_jit(call, options, static_argnums=0)
     nested = jax.jit(call, static_argnums=0)
-    tops = []
-
-    def top(static, dynamic):
-        if not tops:
-            opts = options_for(jax.default_backend(), options)
-            tops.append(jax.jit(call, static_argnums=0, compiler_options=opts or None))
-        return tops[0](static, dynamic)
 
     @functools.wraps(fun)
     def wrapper(*args, **kwargs):

@@ -72,9 +72,8 @@ class CellState:
         idx = {name: i for i, name in enumerate(model.fields)}
         self.shape = fields.shape[1:]
         flat = fields.reshape(fields.shape[0], -1)
-        u = flat[idx["u_s"]]
+        nu, u = cell_fraction_and_speed(flat, model)
         T = jnp.exp(flat[idx["log_T"]])
-        nu = model.nu_max * jax.nn.sigmoid(flat[idx["x_nu"]])
         ug = flat[idx["u_g"]] if "u_g" in idx else None
         kt = model.kt
         with jax.named_scope("closures"):
