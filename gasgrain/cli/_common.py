@@ -305,8 +305,14 @@ class OutputStage:
         self.path(name).write_text(text, encoding="utf-8")
 
     def write_json(self, name: str, obj) -> None:
-        """Write ``obj`` as JSON; non-finite numbers follow the module docstring's rules."""
+        """Write ``obj`` as JSON, after the run's provenance block (:func:`._run.provenance`:
+        versions, command line, date, resolved scene); non-finite numbers follow the module
+        docstring's rules."""
         mode = "null" if name in DIAGNOSTIC_FILES else "error"
+        if isinstance(obj, dict):
+            from ._run import provenance
+
+            obj = {**provenance(), **obj}
         try:
             doc = _jsonable(obj, nonfinite=mode)
         except NonFiniteOutputError as exc:

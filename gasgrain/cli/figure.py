@@ -119,6 +119,7 @@ def run_fig2(args) -> int:
     enable_float64()
     from ..scenes.spec import SceneError, load_scene
     from ..studies import fig2 as study
+    from ._run import record_scene
 
     for item in args.overrides:
         if str(item).partition("=")[0].strip() == "flow.stokes":
@@ -127,6 +128,7 @@ def run_fig2(args) -> int:
     forced = ["geometry.dimensions=2", "effects.gas_momentum=true"]  # later --set wins
     try:
         scene = load_scene(args.scene, forced + list(args.overrides))
+        record_scene(scene)
         study.check_scene(scene)
         values = study.check_stokes(args.stokes or study.DEFAULT_STOKES, name="--stokes")
     except (SceneError, ValueError) as exc:

@@ -128,6 +128,9 @@ def load_cell(source, overrides):
         scene = load_scene(source, overrides)
     except SceneError as exc:
         raise UserError(str(exc)) from None
+    from ._run import record_scene
+
+    record_scene(scene)
     if scene.numerics.precision != "float64":
         raise UserError("numerics.precision=float32: the inverse problems run in float64")
     from .. import enable_float64

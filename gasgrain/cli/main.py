@@ -99,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     from .. import compilation
 
     compilation.use_fast_xla_flags()  # before anything starts the JAX backend
+    from . import _run
+
+    _run.begin(argv)
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

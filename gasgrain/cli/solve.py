@@ -80,9 +80,13 @@ def add_parser(subparsers) -> None:
 
 def _load(source: str, overrides) -> object:
     try:
-        return load_scene(source, overrides)
+        scene = load_scene(source, overrides)
     except SceneError as exc:
         raise UserError(str(exc)) from None
+    from ._run import record_scene
+
+    record_scene(scene)
+    return scene
 
 
 def run_scenes(args) -> int:
