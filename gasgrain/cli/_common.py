@@ -393,3 +393,21 @@ def parse_float(text: str) -> float:
         return float(text)
     except ValueError:
         raise UserError(f"not a number: {text!r}") from None
+
+
+def write_csv(stage: "OutputStage", name: str, columns, *, units=None, comments=()) -> None:
+    """Write a table through ``stage``: ``# `` comment lines (``comments``, then one
+    ``# units: col [unit], ...`` line for the columns in ``units``), the header row, then one
+    row per sample (``%.10g``). ``columns`` is a sequence of ``(name, values)`` in the order
+    they are written: the coordinate first. Readers skip lines that start with ``#``."""
+    import numpy as np
+
+    names = [c for c, _ in columns]
+    table = np.column_stack([np.asarray(v, dtype=float).ravel() for _, v in columns])
+    head = [f"# {line}" for line in comments]
+    if units:
+        head.append("# units: " + ", ".join(f"{c} [{units[c]}]" for c in names if c in units))
+    body = io.StringIO()
+    np.savetxt(body, table, fmt="%.10g", delimiter=",", header=",".join(names), comments="")
+    text = "\n".join(head + [body.getvalue().rstrip("\n")]) + "\n"
+    stage.write_text(name, text)
