@@ -85,25 +85,28 @@ def _check(label: str, scene_key: str, value) -> None:
 
 
 def _validate(args, kt):
-    """Every check before any computation; returns (nus, stokes, e_eff)."""
+    """Every check before any computation (plain floats: nothing is traced or compiled);
+    returns (nus, stokes, e_eff)."""
+    from gasgrain.closures.friction import E_EFF_FORMS
     from gasgrain.scenes.spec import NU_MEAN_MAX
 
     packing = float(kt.packing)
     if args.nu is None:
         args.nu = list(DEFAULT_NU)
     for nu in args.nu:
-        check_range("nu", nu, 0.0, min(packing, NU_MEAN_MAX), lo_open=True, hi_open=True)
-    _check("e", "material.e", args.e)
-    _check("friction", "material.mu_f", args.friction)
-    e_eff = float(kt.effective_restitution(args.e, args.friction))
-    if not e_eff > 0.0:
-        raise UserError(f"friction={args.friction} gives effective restitution e_eff={e_eff:.4g} "
-                        f"with e={args.e}; friction must keep e_eff in (0, 1]")
-    _check("rdiss-scale", "gas.rdiss_scale", args.rdiss_scale)
-    _check("eps-m", "gas.eps_m", args.eps_m)
+        check_range("--nu", nu, 0.0, min(packing, NU_MEAN_MAX), lo_open=True, hi_open=True)
+    _check("--e", "material.e", args.e)
+    _check("--friction", "material.mu_f", args.friction)
+    e_eff = float(E_EFF_FORMS[args.friction_model](args.e, args.friction))
+    if not 0.0 < e_eff <= 1.0:
+        raise UserError(f"--friction={args.friction:g} with --e={args.e:g} and --friction-model "
+                        f"{args.friction_model} gives the effective restitution e_eff="
+                        f"{e_eff:.4g}; e_eff must lie in (0, 1] (docs/physics.md §3.4)")
+    _check("--rdiss-scale", "gas.rdiss_scale", args.rdiss_scale)
+    _check("--eps-m", "gas.eps_m", args.eps_m)
     stokes = list(DEFAULT_STOKES) if args.stokes is None else list(args.stokes)
     for st in stokes:
-        _check("stokes", "flow.stokes", st)  # the range of a Stokes number (here tau_s gamma_dot)
+        _check("--stokes", "flow.stokes", st)  # the range of a Stokes number (tau_s gamma_dot)
     return np.asarray(args.nu, dtype=float), np.asarray(stokes, dtype=float), e_eff
 
 

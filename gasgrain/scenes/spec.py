@@ -114,7 +114,8 @@ class Material(Table):
     g0 : radial distribution (§2). closures : transport set, ``jenkins_richman`` (§3.1),
     ``lun`` (§3.2) or ``gidaspow`` (§3.3). dissipation : Γ_c form, ``jenkins_richman``
     24(1−e)/√π or ``lun`` 12(1−e²)/√π (§3.1). friction_model : e_eff = e − (π/2)μ_f
-    (``first_order``) or e − (3/2)μ_f exp(−3μ_f) (``exp_fit``) (§3.4); e_eff must stay > 0.
+    (``first_order``), its second-order and sliding-slaved forms, or e − (3/2)μ_f exp(−3μ_f)
+    (``exp_fit``) (§3.4); e_eff must lie in (0, 1].
     """
 
     table: ClassVar[str] = "material"
@@ -134,11 +135,18 @@ class Material(Table):
         return _E_EFF[self.friction_model](self.e, self.mu_f)
 
     def _check(self):
-        if not self.e_eff > 0.0:
+        e_eff = self.e_eff
+        if not 0.0 < e_eff <= 1.0:
+            side = "<= 0" if not e_eff > 0.0 else "> 1 (a collision would create energy)"
+            fix = ("lower material.mu_f" if not e_eff > 0.0 or self.friction_model not in (
+                "second_order", "sliding_slaved") else "lower material.mu_f (the "
+                f"{self.friction_model} expansion rises beyond mu_f = 0.175) or use "
+                "material.friction_model = first_order or exp_fit")
             raise SceneError(
-                f"material.mu_f={self.mu_f:g} makes the effective restitution e_eff="
-                f"{self.e_eff:.4g} <= 0 ({self.friction_model} model, docs/physics.md §3.4); "
-                f"lower material.mu_f", "material.mu_f")
+                f"material.e={self.e:g}, material.mu_f={self.mu_f:g} and material."
+                f"friction_model={self.friction_model} give the effective restitution e_eff="
+                f"{e_eff:.4g} {side}; e_eff must lie in (0, 1] (docs/physics.md §3.4): {fix}",
+                "material.mu_f")
 
 
 @_frozen
