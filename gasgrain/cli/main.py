@@ -37,6 +37,14 @@ class _Parser(argparse.ArgumentParser):
         raise UserError(f"{sub}: {message}" if sub else message)
 
 
+def version_line() -> str:
+    """``gasgrain X.Y.Z (jax A.B.C)``: the installed versions, as recorded in every JSON file."""
+    from ._run import _versions
+
+    gg, jx = _versions()
+    return f"gasgrain {gg} (jax {jx or 'not installed'})"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="gasgrain",
@@ -44,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Compiled solvers are kept in a per-user cache (GASGRAIN_CACHE_DIR moves it, "
                "GASGRAIN_NO_CACHE=1 or --no-cache turns it off; see the README).",
     )
+    parser.add_argument(
+        "--version", action="version", version=version_line(),
+        help="print the gasgrain and jax versions and exit")
     parser.add_argument(
         "--no-cache", action="store_true",
         help="do not read or write the persistent compilation cache (every run compiles)")
