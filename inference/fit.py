@@ -78,6 +78,8 @@ class FitResult:
     Y: np.ndarray = None
     z: np.ndarray = None
     message: str = ""
+    #: the first forward solve, at the initial guess: ``(values, Y, z, ok)``
+    initial: tuple | None = None
 
     @property
     def chi2_per_dof(self) -> float:
@@ -107,6 +109,7 @@ class _Problem:
         self.r = np.asarray(data.r_over_d, dtype=float)
         self.W = model_matrix(model, data)
         self.n_solves = 0
+        self.first = None  # (values, Y, z, ok) of the first solve: the initial guess
 
     def evaluate(self, values, state=None):
         """(rho, J_values, ev) at ``values``; ``ev.ok`` False when the solve failed."""
@@ -117,6 +120,8 @@ class _Problem:
         rho = (self.W @ ev.y - self.yd) / self.sd
         J = self.W @ np.asarray(jacobian_columns(ev.jac, self.names)) / self.sd[:, None]
         ok = bool(ev.ok) and np.all(np.isfinite(rho)) and np.all(np.isfinite(J))
+        if self.first is None:
+            self.first = (np.asarray(values, dtype=float), ev.Y, ev.z, bool(ok))
         return rho, J, ev._replace(ok=np.asarray(ok))
 
 
@@ -308,6 +313,7 @@ def fit_profile(model, params, data: MeasuredProfile, names, *, init=None, metho
         dof=dof, iterations=int(it), converged=bool(conv and ev.ok),
         n_forward_solves=prob.n_solves, method=method, r_over_d=prob.r,
         y_model=prob.W @ ev.y, residuals=rho, Y=ev.Y, z=ev.z, message=msg,
+        initial=prob.first,
     )
 
 

@@ -74,7 +74,8 @@ from .parameters import stack_params
 
 
 __all__ = ["Backend", "COUETTE", "COUETTE_1D", "COUETTE_FIELDS", "Evaluation", "evaluate",
-           "evaluate_batch", "cold_chunk", "field_columns", "jacobian_choice", "wrt_fields"]
+           "evaluate_batch", "cold_chunk", "field_columns", "jacobian_choice", "wrt_fields",
+           "scene_at", "state_validity"]
 
 
 def _successful(info) -> jnp.ndarray:
@@ -735,3 +736,41 @@ def evaluate_batch(model, params_batch, *, column: str = "sqrtT_over_dU",
     if repair and not ev.ok.all() and ev.ok.any():
         ev = _repair(model, params_batch, ev, column, backend, progress=progress, wrt=wrt)
     return ev
+
+
+#: scene keys that the validity criteria read from the scene and a parameter set can change
+_VALIDITY_KEYS = ("stokes", "k1", "rdiss_scale", "log_eps_m")
+
+
+def scene_at(scene, params):
+    """``scene`` with the values of the parameters the validity criteria read from a scene
+    (``flow.stokes``, ``gas.k1``, ``gas.rdiss_scale``, ``gas.eps_m``) taken from ``params``
+    (an unbatched ``CouetteParams``), so that the criteria of a state solved at ``params``
+    are judged with its own Stokes number and Sangani coefficients; the scene as given when
+    the values do not make a valid scene."""
+    import math
+
+    from gasgrain.scenes.couette.parameters import DRY_STOKES
+    from gasgrain.scenes.spec import SceneError, scene_from_dict, scene_to_dict
+
+    data = scene_to_dict(scene)
+    st = float(np.asarray(params.stokes))
+    data["flow"]["stokes"] = math.inf if st >= DRY_STOKES else st
+    data["gas"]["k1"] = [float(x) for x in np.asarray(params.k1)]
+    data["gas"]["rdiss_scale"] = float(np.asarray(params.rdiss_scale))
+    data["gas"]["eps_m"] = math.exp(float(np.asarray(params.log_eps_m)))
+    try:
+        return scene_from_dict(data)
+    except SceneError:
+        return scene
+
+
+def state_validity(scene, model, params, Y, z):
+    """The validity block (:class:`gasgrain.scenes.validity.Validity`) of the converged state
+    ``(Y, z)`` of ``model`` at ``params`` (unbatched): what ``gasgrain solve`` reports for its
+    solution, from the same post-processing program (profile, wall slip, Sangani's R_diss)
+    and :func:`gasgrain.scenes.validity.assess_scene` on :func:`scene_at`."""
+    post = couette_solve._post(model, params, jnp.asarray(Y), jnp.asarray(z))
+    return couette_solve._validity(scene_at(scene, params), model, post["wall"],
+                                   post["profile"], post["fields"], post["r_diss"])
+

@@ -11,6 +11,13 @@ comment lines starting with ``#`` (anywhere), then one header row naming at leas
 =================  =======================================================================
 
 in any order (other columns are ignored), comma-separated, one row per measurement point.
+A header cell may carry the column's unit in brackets, ``r_over_d [d]``; the unit must be the
+column's own (:data:`UNITS`: ``[d]`` for positions in particle diameters, ``[dU]`` for
+:math:`\sqrt{T}/\Delta U` and sigma, ``[1]`` or ``[-]`` for any of these dimensionless
+columns), otherwise the file is rejected naming the column and the unit expected: values in
+another unit (``[mm]``) are never read as if they were in d. The values must be physical:
+:math:`\sqrt{T}/\Delta U \ge 0` and, in an optional ``nu`` column (the measured solid
+fraction, read only to be checked), :math:`0 \le \nu < 1`.
 A depth-averaged profile from a 2D measurement or simulation is given in the same form: for
 a 2D scene the model quantity is the depth average of :math:`\sqrt{T}/\Delta U` at each r.
 An optional column
@@ -43,7 +50,8 @@ from gasgrain.csvio import header_index
 from . import forward
 
 
-__all__ = ["COLUMNS", "Z_COLUMN", "MeasuredProfile", "read_profile_csv", "write_profile_csv",
+__all__ = ["COLUMNS", "Z_COLUMN", "UNITS", "MeasuredProfile", "read_profile_csv",
+           "write_profile_csv", "profile_columns", "profile_comments",
            "synthesize", "interpolation_matrix", "interpolation_matrix_2d", "model_matrix",
            "check_against_scene"]
 
@@ -71,6 +79,16 @@ class MeasuredProfile:
 
 #: Optional columns read when present; each becomes an attribute of the result.
 OPTIONAL_COLUMNS: tuple[str, ...] = (Z_COLUMN,)
+#: Optional columns read only to be checked (a measured solid fraction beside the profile).
+CHECKED_COLUMNS: tuple[str, ...] = ("nu",)
+
+_DIAMETERS = ("d", "1", "-")
+_SPEEDS = ("dU", "ΔU", "1", "-")
+#: The units a header may give each column (``r_over_d [d]``): the column's own unit.
+UNITS: dict[str, tuple[str, ...]] = {
+    "r_over_d": _DIAMETERS, Z_COLUMN: _DIAMETERS, "sqrtT_over_dU": _SPEEDS, "sigma": _SPEEDS,
+    "nu": ("1", "-"),
+}
 
 #: Largest (|sqrtT_over_dU| + 1)/sigma: beyond it the normalised residuals of a fit, and
 #: their squares, overflow float64 (chi2 = inf); such a sigma is not an uncertainty.
@@ -99,10 +117,20 @@ def _read_table(path: Path):
 
 def _column_index(path: Path, header: list[str], required, optional) -> dict[str, int]:
     """Column name -> field index (:func:`gasgrain.csvio.header_index`: a duplicated or
-    missing column is a ``ValueError`` naming the file)."""
-    names, _ = header_index(path, header, tuple(required))
+    missing column is a ``ValueError`` naming the file); a unit in brackets that is not the
+    column's own (:data:`UNITS`) is a ``ValueError`` naming the column and the unit
+    expected."""
+    names, units = header_index(path, header, tuple(required))
     pos = {name: j for j, name in enumerate(names)}
-    return {c: pos[c] for c in (*required, *optional) if c in pos}
+    index = {c: pos[c] for c in (*required, *optional) if c in pos}
+    for c, j in index.items():
+        unit = units[j]
+        if unit and unit not in UNITS.get(c, (unit,)):
+            own = UNITS[c]
+            raise ValueError(f"{path}: column {c} has the unit [{unit}]; its values must be in "
+                             f"[{own[0]}] (or dimensionless, [1]): convert the column or "
+                             f"drop the unit")
+    return index
 
 
 def _parse_rows(path: Path, header, rows, index: dict[str, int]) -> dict[str, np.ndarray]:
@@ -129,18 +157,31 @@ def read_profile_csv(path) -> MeasuredProfile:
 
     Raises ``ValueError`` with one line naming the file, and the line or column at fault:
     unreadable or not UTF-8, no header or no rows, a missing or duplicated column, a field
-    count that differs from the header, a cell that is not a finite number, a sigma that is
-    not > 0 or so small against the value that a fit's residuals would overflow.
+    count that differs from the header, a cell that is not a finite number, a header unit
+    that is not the column's own (:data:`UNITS`), a negative sqrtT_over_dU, a ``nu`` outside
+    [0, 1), a sigma that is not > 0 or so small against the value that a fit's residuals
+    would overflow.
     """
     path = Path(path)
     comments, header, rows = _read_table(path)
     if header is None or not rows:
         raise ValueError(f"{path}: no data rows (needs a header {','.join(COLUMNS)} and "
                          f"at least one row)")
-    index = _column_index(path, header, COLUMNS, OPTIONAL_COLUMNS)
+    index = _column_index(path, header, COLUMNS, OPTIONAL_COLUMNS + CHECKED_COLUMNS)
     cols = _parse_rows(path, header, rows, index)
     y, sigma = cols["sqrtT_over_dU"], cols["sigma"]
     lines = [k for k, _ in rows]
+    if np.any(y < 0):
+        i = int(np.argmax(y < 0))
+        raise ValueError(f"{path}: line {lines[i]}, column sqrtT_over_dU: {y[i]:g} is "
+                         "negative (sqrt(T)/dU is >= 0)")
+    if "nu" in cols:
+        nu = cols["nu"]
+        bad = (nu < 0) | (nu >= 1)
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise ValueError(f"{path}: line {lines[i]}, column nu: {nu[i]:g} is not a solid "
+                             "fraction (0 <= nu < 1)")
     if np.any(sigma <= 0):
         raise ValueError(f"{path}: line {lines[int(np.argmax(sigma <= 0))]}: column sigma "
                          "must be > 0")
@@ -154,15 +195,40 @@ def read_profile_csv(path) -> MeasuredProfile:
     return MeasuredProfile(cols["r_over_d"], y, sigma, comments, cols.get(Z_COLUMN))
 
 
-def write_profile_csv(path, data: MeasuredProfile) -> None:
-    """Write ``data`` in the measured-profile format (its comments first, ``%.10g``)."""
-    head = "".join(f"# {c}\n" for c in data.comments)
-    cols, body = COLUMNS, [data.r_over_d, data.sqrtT_over_dU, data.sigma]
+#: The unit of each column as :func:`write_profile_csv` states it on its ``# units:`` line.
+WRITTEN_UNITS = {"r_over_d": "d", Z_COLUMN: "d", "sqrtT_over_dU": "dU", "sigma": "dU"}
+
+
+def profile_columns(data: MeasuredProfile) -> list:
+    """``[(name, values), ...]`` of ``data`` in the written order: the coordinates first
+    (``r_over_d``, then ``z_over_d`` for point values), then ``sqrtT_over_dU``, ``sigma``."""
+    cols = [("r_over_d", data.r_over_d)]
     if data.z_over_d is not None:
-        cols, body = cols + (Z_COLUMN,), body + [data.z_over_d]
-    body = np.column_stack(body)
+        cols.append((Z_COLUMN, data.z_over_d))
+    return cols + [("sqrtT_over_dU", data.sqrtT_over_dU), ("sigma", data.sigma)]
+
+
+def profile_comments(data: MeasuredProfile, dimensions: int | None = None) -> list:
+    """The comment lines written before the header: ``data.comments`` and what the profile
+    quantity is: point values at (r, z), the depth average of a 2D cell (``dimensions=2``),
+    the radial profile of a 1D cell (``dimensions=1``)."""
+    what = ("quantity: sqrt(T)/dU at (r, z), point values" if data.z_over_d is not None else
+            "quantity: depth-averaged sqrt(T)/dU (2D cell)" if dimensions == 2 else
+            "quantity: sqrt(T)/dU (1D radial cell)" if dimensions == 1 else
+            "quantity: sqrt(T)/dU, depth-averaged where the cell is 2D")
+    kept = [c for c in data.comments if not c.startswith(("quantity:", "units:"))]
+    return [*kept, what]
+
+
+def write_profile_csv(path, data: MeasuredProfile) -> None:
+    """Write ``data`` in the measured-profile format: its comments and a ``# units:`` line
+    first, then the header and one row per point (coordinates first, ``%.10g``)."""
+    cols = profile_columns(data)
+    head = "".join(f"# {c}\n" for c in profile_comments(data))
+    head += "# units: " + ", ".join(f"{c} [{WRITTEN_UNITS[c]}]" for c, _ in cols) + "\n"
+    body = np.column_stack([np.asarray(v, dtype=float) for _, v in cols])
     with open(path, "w", encoding="utf-8") as fh:
-        fh.write(head + ",".join(cols) + "\n")
+        fh.write(head + ",".join(c for c, _ in cols) + "\n")
         np.savetxt(fh, body, fmt="%.10g", delimiter=",")
 
 
@@ -225,17 +291,18 @@ def check_against_scene(data: MeasuredProfile, scene, source="measured") -> None
 
 def synthesize(model, params, noise_rel: float, seed: int, *, noise_abs: float = 0.0,
                label: str = "", truth: dict | None = None,
-               backend=forward.COUETTE) -> MeasuredProfile:
+               backend=forward.COUETTE, evaluation=None) -> MeasuredProfile:
     r"""Simulated measurement of the profile at the cell centres.
 
     :math:`\sigma_i = \mathrm{noise\_rel}\,y_i + \mathrm{noise\_abs}` and
     :math:`\tilde y_i = y_i + \sigma_i\,\xi_i`, :math:`\xi_i \sim N(0, 1)` independent
-    (``numpy.random.default_rng(seed)``), with :math:`y` the converged model profile.
-    ``label`` and ``truth`` go into the ``# SIMULATED DATA`` comment block.
+    (``numpy.random.default_rng(seed)``), with :math:`y` the converged model profile
+    (``evaluation``: an :class:`inference.forward.Evaluation` of ``params`` already solved,
+    else solved here). ``label`` and ``truth`` go into the ``# SIMULATED DATA`` comment block.
     """
     if not (noise_rel >= 0 and noise_abs >= 0 and noise_rel + noise_abs > 0):
         raise ValueError("noise: noise_rel and noise_abs must be >= 0, not both 0")
-    ev = forward.evaluate(model, params, backend=backend)
+    ev = forward.evaluate(model, params, backend=backend) if evaluation is None else evaluation
     if not bool(ev.ok):
         raise RuntimeError("synthesize: the steady solve did not converge")
     r = np.asarray(backend.observables(model, params, ev.Y, ev.z)["r_over_d"])

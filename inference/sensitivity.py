@@ -51,7 +51,10 @@ class SensitivityMap:
     ``S[j, i, k]`` = :math:`\\partial\\ln y_i/\\partial\\ln p_k` at sweep value ``j``;
     ``y[j, i]`` the profile; ``r_over_d[i]``; ``ok[j]`` converged (NaN rows where not);
     ``S_fd`` and
-    ``fd_max_rel_diff`` with ``check_fd``.
+    ``fd_max_rel_diff`` with ``check_fd``; ``Y[j]``, ``z[j]`` the converged states (for the
+    validity of each point, :func:`inference.forward.state_validity`), ``params`` the batched
+    parameter sets, ``steps[j]`` the Newton steps and ``reasons[j]`` why point ``j`` failed
+    (None where it converged).
     """
 
     names: tuple
@@ -63,6 +66,42 @@ class SensitivityMap:
     ok: np.ndarray
     S_fd: np.ndarray | None = None
     fd_max_rel_diff: float | None = None
+    Y: np.ndarray | None = None
+    z: np.ndarray | None = None
+    params: object = None
+    steps: np.ndarray | None = None
+    reasons: list | None = None
+
+
+def _failure_reasons(model, sweep_key, values, ok, steps) -> list:
+    """Why each failed sweep point failed, from the solver's outcome (None where it
+    converged): the cold solve's Newton steps (and whether they hit the iteration limit) and
+    whether a converged neighbour was there to continue from."""
+    out = []
+    good = np.flatnonzero(ok)
+    limit = int(getattr(model, "max_steps", 0) or 0)
+    for j, okj in enumerate(ok):
+        if okj:
+            out.append(None)
+            continue
+        n = int(steps[j])
+        if model.nz:
+            text = ("the 2D continuation step from the previous sweep point and the cold solve "
+                    "(1D profile as the guess, Stokes continuation) did not converge")
+        else:
+            cold = (f"the cold solve from the scene's initial guess stopped after {n} Newton "
+                    f"steps" + (" (the iteration limit)" if limit and n >= limit else
+                                " without converging (residual not reduced or not finite)"))
+            if good.size:
+                k = int(good[np.argmin(np.abs(good - j))])
+                near = (f"{sweep_key} = {values[k]:.6g}" if sweep_key is not None
+                        else f"point {k}")
+                text = (f"{cold}, and the warm-started continuation from the nearest converged "
+                        f"point ({near}) stalled (step halved below 1/16)")
+            else:
+                text = f"{cold}; no sweep point converged, so there was none to continue from"
+        out.append(text)
+    return out
 
 
 def parse_sweep(text: str):
@@ -133,7 +172,8 @@ def sensitivity_map(model, params, names, sweep_key: str | None = None, sweep_va
     S = _elasticities(ev, pb, names)
     S = np.where(ev.ok[:, None, None], S, np.nan)  # failed solves are NaN, never garbage
     out = SensitivityMap(names, sweep_key, values, r, np.where(ev.ok[:, None], ev.y, np.nan),
-                         S, ev.ok)
+                         S, ev.ok, Y=ev.Y, z=ev.z, params=pb, steps=np.asarray(ev.steps),
+                         reasons=_failure_reasons(model, sweep_key, values, ev.ok, ev.steps))
     if not check_fd:
         return out
     b, p = S.shape[0], len(names)

@@ -28,11 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import NotConvergedError, OutputStage, UserError, default_out, parse_float
+from ._common import (NotConvergedError, OutputStage, OutsideTheoryError, UserError,
+                      default_out, parse_float)
 
 
 __all__ = ["add_parser", "run_sensitivity", "run_fit", "run_synth", "load_cell",
-           "check_names"]
+           "load_cell_scene", "cell_model", "check_names"]
 
 
 
@@ -100,6 +101,9 @@ def add_parser(subparsers) -> None:
                    help="iteration limit (default: 100 for lm/optimistix)")
     f.add_argument("--scale-covariance", action="store_true",
                    help="rescale the covariance by chi2/dof (when sigma is not trusted)")
+    f.add_argument("--allow-packing", action="store_true",
+                   help="write the fit even where the fitted state reaches the packing limit "
+                        "(otherwise: exit 3, failure.json with the validity block)")
     f.add_argument("--out", default=default_out("fit"), metavar="DIR",
                    help="output folder (default: %(default)s)")
     f.set_defaults(func=run_fit)
@@ -114,14 +118,19 @@ def add_parser(subparsers) -> None:
     y.add_argument("--noise-abs", type=parse_float, default=0.0, metavar="ABS",
                    help="absolute noise added to sigma, in units of dU (default 0)")
     y.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (>= 0)")
-    y.add_argument("--out", default=str(Path(default_out("synth")) / "synthetic.csv"),
-                   metavar="FILE.csv", help="output CSV file (default: %(default)s)")
+    y.add_argument("--allow-packing", action="store_true",
+                   help="write the profile even where the sampled state reaches the packing "
+                        "limit (otherwise: exit 3, failure.json with the validity block)")
+    y.add_argument("--out", default=default_out("synth"), metavar="DIR",
+                   help="output folder for measured.csv and measured.json (default: "
+                        "%(default)s)")
     y.set_defaults(func=run_synth)
 
 
-def load_cell(source, overrides):
-    """``(scene, model, params)`` of a Couette scene, 1D or 2D (``geometry.dimensions``);
-    :class:`UserError` on any problem. Switches JAX to float64 (the solves need it)."""
+def load_cell_scene(source, overrides):
+    """The Couette scene of ``source`` with ``overrides`` (recorded for the run's provenance),
+    float64 switched on; no model is built and nothing is compiled, so every other input can
+    be checked before any work. :class:`UserError` on any problem."""
     from ..scenes.spec import SceneError, load_scene
 
     try:
@@ -134,10 +143,24 @@ def load_cell(source, overrides):
     if scene.numerics.precision != "float64":
         raise UserError("numerics.precision=float32: the inverse problems run in float64")
     from .. import enable_float64
-    from ..scenes.couette import model_from_scene, params_from_scene
 
     enable_float64()
-    return scene, model_from_scene(scene), params_from_scene(scene)
+    return scene
+
+
+def cell_model(scene):
+    """``(model, params)`` of a scene from :func:`load_cell_scene`, 1D or 2D
+    (``geometry.dimensions``)."""
+    from ..scenes.couette import model_from_scene, params_from_scene
+
+    return model_from_scene(scene), params_from_scene(scene)
+
+
+def load_cell(source, overrides):
+    """``(scene, model, params)`` of a Couette scene, 1D or 2D (``geometry.dimensions``);
+    :class:`UserError` on any problem. Switches JAX to float64 (the solves need it)."""
+    scene = load_cell_scene(source, overrides)
+    return (scene, *cell_model(scene))
 
 
 def check_names(names, scene, option="--param") -> tuple:
@@ -173,11 +196,114 @@ def _finite_summary(v):
     return v if (not isinstance(v, float) or math.isfinite(v)) else None
 
 
+# --------------------------------------------------------------------------- validity
+#: the validity criterion that describes the geometry, not a solution: reported as a note
+GEOMETRY_CRITERIA = ("gap_over_radius",)
+
+
+def _criterion_lines(block) -> dict:
+    """``{criterion: warning line}`` of the violated solution criteria of a validity block
+    (the geometry criteria left out: :func:`_geometry_notes`)."""
+    out = {}
+    for name, line in zip(block.get("violated") or [], block.get("warnings") or []):
+        if name not in GEOMETRY_CRITERIA:
+            out[name] = line
+    return out
+
+
+def _geometry_notes(block) -> list[str]:
+    """The geometry notes of a validity block: its ``geometry_notes`` when it has them,
+    else the warning line of each violated geometry criterion."""
+    if block.get("geometry_notes") is not None:
+        notes = []
+        for n in block["geometry_notes"]:
+            notes.append(n if isinstance(n, str) else
+                         str(n.get("message") or n.get("note") or n) if isinstance(n, dict)
+                         else str(n))
+        return notes
+    return [line for name, line in zip(block.get("violated") or [], block.get("warnings") or [])
+            if name in GEOMETRY_CRITERIA]
+
+
+def _packs(block) -> bool:
+    return bool(block and block["criteria"]["packing"]["violated"])
+
+
+def _packing_message(scene, block, what: str, doc: dict) -> tuple[dict, str]:
+    """``failure.json`` and the one-line message of a state at the packing limit, as
+    ``gasgrain solve`` writes them (:func:`gasgrain.cli.solve._packing_failure`), for the
+    state ``what`` (e.g. "the fitted state"); ``doc`` goes into the failure's summary."""
+    from .solve import _packing_failure
+
+    failure, message = _packing_failure(scene, {"command": doc.get("command"), **doc}, block)
+    message = message.replace("Newton converged, but", f"{what}: Newton converged, but", 1)
+    if "--allow-packing" not in message:
+        message += "; or --allow-packing writes the results anyway, with the violation recorded"
+    return failure, message
+
+
+def _refuse(scene, block, what, doc, out: Path, outputs) -> None:
+    """Write ``failure.json`` of a packed state into ``out`` (removing this command's other
+    outputs there) and raise :class:`OutsideTheoryError` (exit 3)."""
+    failure, message = _packing_message(scene, block, what, doc)
+    with OutputStage(out) as st:
+        st.write_json("failure.json", failure)
+    _remove_stale(out, outputs, st.names)
+    raise OutsideTheoryError(message + f"; wrote {out / 'failure.json'}",
+                             files={"failure.json": out / "failure.json"})
+
+
+def _remove_stale(out: Path, outputs, written) -> None:
+    """Remove this command's output files in ``out`` that this run did not write, so the
+    folder describes one run."""
+    for name in outputs:
+        if name not in written and (out / name).is_file():
+            (out / name).unlink()
+
+
+def _log_block(log, block, allow_packing: bool) -> None:
+    """One warning per violated solution criterion (packing too, when allowed), one note per
+    geometry note."""
+    for m in _geometry_notes(block):
+        log.note(m)
+    for name, line in _criterion_lines(block).items():
+        if name != "packing" or allow_packing:
+            log.warn(line)
+
+
+def _validity_doc(block) -> dict:
+    """``validity`` (the block) and ``geometry_notes`` for a JSON file."""
+    return dict(validity=block, geometry_notes=_geometry_notes(block) if block else [])
+
+
+# --------------------------------------------------------------------------- sensitivity
+SENSITIVITY_OUTPUTS = ("sensitivity.csv", "sensitivity.png", "summary.json")
+
+
+def _param_unit(key) -> str:
+    from ..scenes.couette.parameters import row
+
+    unit = row(key).unit
+    return "1" if unit == "-" else unit
+
+
+def _param_label(key) -> str:
+    """Axis label of a parameter: its name, its scene key and unit."""
+    from ..scenes.couette.parameters import row
+
+    r = row(key)
+    unit = _param_unit(key)
+    scene_key = f"ln {r.scene_key}" if r.name.startswith("log_") else r.scene_key
+    if key.startswith("k1_"):
+        scene_key = f"{r.scene_key}[{key[3:]}]"
+    return f"{key} ({scene_key}) [{unit}]"
+
+
 def run_sensitivity(args) -> int:
     from inference.parameters import GAS_PARAMS, check_value, resolve_name
     from inference.sensitivity import parse_sweep
 
-    scene, model, params = load_cell(args.scene, args.overrides)
+    scene = load_cell_scene(args.scene, args.overrides)
     names = check_names(args.params, scene)
     out = Path(args.out)
     _check_out_dir(out)
@@ -203,74 +329,191 @@ def run_sensitivity(args) -> int:
             except ValueError as exc:
                 raise UserError(f"--sweep: {exc}") from None
 
+    from inference.forward import state_validity
     from inference.sensitivity import sensitivity_map
 
+    from ._run import WarningLog
+
+    model, params = cell_model(scene)
     sm = sensitivity_map(model, params, names, key, values, check_fd=args.check_fd,
                          chunk=args.chunk, progress=True)
-    label = key or "point"
-    cols = [label, "r_over_d", "sqrtT_over_dU"] + [f"dlnsqrtT_dln_{n}" for n in names]
-    nb, nr = sm.y.shape
-    table = np.column_stack([
-        np.repeat(sm.sweep_values, nr), np.tile(sm.r_over_d, nb), sm.y.ravel(),
-        *[sm.S[:, :, k].ravel() for k in range(len(names))],
-    ])
     import jax
 
+    nb, nr = sm.y.shape
+    blocks = []
+    for j in range(nb):
+        if not sm.ok[j]:
+            blocks.append(None)
+            continue
+        pj = jax.tree.map(lambda a, j=j: np.asarray(a)[j], sm.params)
+        blocks.append(state_validity(scene, model, pj, sm.Y[j], sm.z[j]).block)
+    packed = np.array([_packs(b) for b in blocks], dtype=bool)
+    label = key or "point"
+    shown = (lambda j: f"{key} = {sm.sweep_values[j]:.6g}") if key else (lambda j: "the point")
+
+    wlog = WarningLog()
+    notes = []
+    for b in blocks:
+        for m in _geometry_notes(b or {}):
+            if m not in notes:
+                notes.append(m)
+    for m in notes:
+        wlog.note(m)
+    flagged: dict[str, list[int]] = {}
+    first_line: dict[str, str] = {}
+    for j, b in enumerate(blocks):
+        for name, line in _criterion_lines(b or {}).items():
+            flagged.setdefault(name, []).append(j)
+            first_line.setdefault(name, line)
+    for name, idx in flagged.items():
+        if key is None:
+            wlog.warn(first_line[name])
+            continue
+        vals = ", ".join(f"{sm.sweep_values[j]:.4g}" for j in idx)
+        tail = " (marked on sensitivity.png)" if name == "packing" else ""
+        wlog.warn(f"{name} violated at {len(idx)} of {nb} sweep points ({key} = {vals})"
+                  f"{tail}; e.g. {first_line[name]}")
+    failed = [dict(index=j, value=(float(sm.sweep_values[j]) if key else None),
+                   reason=sm.reasons[j]) for j in range(nb) if not sm.ok[j]]
+    if failed:
+        what = ", ".join(f"{sm.sweep_values[f['index']]:.4g}" for f in failed) if key else ""
+        wlog.warn(f"{len(failed)} of {nb} sweep point(s) did not converge"
+                  f"{f' ({key} = {what})' if key else ''}: their rows in sensitivity.csv have "
+                  f"empty fields; summary.json 'failed' gives each reason")
+
+    cols = [(label, np.repeat(sm.sweep_values, nr)), ("r_over_d", np.tile(sm.r_over_d, nb)),
+            ("sqrtT_over_dU", sm.y.ravel())]
+    cols += [(f"dlnsqrtT_dln_{n}", sm.S[:, :, k].ravel()) for k, n in enumerate(names)]
+    units = {"r_over_d": "d", "sqrtT_over_dU": "dU",
+             **{f"dlnsqrtT_dln_{n}": "1" for n in names}}
+    if key:
+        units[label] = _param_unit(key)
+    depth = "depth-averaged " if model.nz else ""
+    comments = [f"{scene.name}: normalised sensitivities dln(sqrtT)/dln(param) of the "
+                f"{depth}sqrt(T)/dU profile",
+                f"quantity: {depth}sqrt(T)/dU" + (" (2D cell)" if model.nz else ""),
+                "empty fields: a sweep point whose solve did not converge (summary.json failed)"]
+    if packed.any():
+        comments.append("sweep points at the packing limit (not predictions): " + ", ".join(
+            shown(j) for j in np.flatnonzero(packed)))
     summary = dict(
         scene=scene.name, params=list(names),
-        sweep=dict(key=key, values=sm.sweep_values.tolist() if key else [], log=log),
+        sweep=dict(key=key, values=sm.sweep_values.tolist() if key else [], log=log,
+                   unit=_param_unit(key) if key else None),
         converged=sm.ok.tolist(), all_converged=bool(sm.ok.all()),
+        failed=failed,
         sensitivity="dln(sqrtT)/dln(param) (implicit forward-mode gradients)",
         cells=model.grid.n, dimensions=model.dimensions, devices=len(jax.devices()),
         quantity=("depth-averaged sqrt(T)/dU" if model.nz else "sqrt(T)/dU"),
+        validity=blocks, at_packing_limit=packed.tolist(),
+        violated={name: idx for name, idx in flagged.items()},
+        geometry_notes=notes, warnings=wlog.lines,
     )
     if args.check_fd:
         summary["fd_max_rel_diff"] = _finite_summary(sm.fd_max_rel_diff)
+    from ._common import write_csv
+
     with OutputStage(out) as st:
-        np.savetxt(st.path("sensitivity.csv"), table, fmt="%.10g", delimiter=",",
-                   header=",".join(cols), comments="")
+        write_csv(st, "sensitivity.csv", cols, units=units, comments=comments)
         st.write_json("summary.json", summary)
-        _plot_sensitivity(sm, st.path("sensitivity.png"), log, scene.name)
+        _plot_sensitivity(sm, st.path("sensitivity.png"), log, scene.name, packed,
+                          depth_averaged=bool(model.nz))
+    wlog.flush()
     if not sm.ok.any():
         raise NotConvergedError(f"{scene.name}: no sweep point converged; wrote {out}")
     msg = f"{scene.name}: sensitivities of {', '.join(names)} at {nb} point(s)"
+    if not sm.ok.all():
+        msg += f" ({len(failed)} failed)"
+    if packed.any():
+        msg += f" ({int(packed.sum())} at the packing limit)"
     if args.check_fd:
         msg += f"; fd_max_rel_diff {sm.fd_max_rel_diff:.2e}"
     print(msg + f"; wrote {', '.join(st.names)} to {out}")
-    if not sm.ok.all():
-        print(f"gasgrain: warning: {int((~sm.ok).sum())} sweep point(s) did not converge "
-              "(their rows in sensitivity.csv have empty fields; see summary.json converged)",
-              file=sys.stderr)
     return 0
 
 
-def _plot_sensitivity(sm, path, log, title):
+def _edges(values, log):
+    """Cell edges around sorted or reversed ``values`` (geometric midpoints on a log axis)."""
+    v = np.asarray(values, dtype=float)
+    if v.size == 1:
+        return np.array([v[0] * 0.9, v[0] * 1.1]) if log else np.array([v[0] - 0.5, v[0] + 0.5])
+    t = np.log(v) if log else v
+    mid = 0.5 * (t[1:] + t[:-1])
+    e = np.concatenate([[t[0] - (mid[0] - t[0])], mid, [t[-1] + (t[-1] - mid[-1])]])
+    return np.exp(e) if log else e
+
+
+def _plot_sensitivity(sm, path, log, title, packed=None, depth_averaged=False):
+    """Heat maps of dln sqrtT / dln p over r/d and the sweep (curves for one point): failed
+    rows grey and hatched (not the colour of zero), rows at the packing limit outlined in red
+    and hatched, each marked in the legend; labelled colourbars."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch, Rectangle
 
+    packed = np.zeros(sm.ok.shape, bool) if packed is None else np.asarray(packed, bool)
     p = len(sm.names)
-    fig, axes = plt.subplots(1, p, figsize=(4.2 * p, 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, p, figsize=(4.6 * p, 3.9), squeeze=False)
+    quantity = "depth-averaged √T" if depth_averaged else "√T"
+    xlabel = "r/d (radius in particle diameters)"
     for k, ax in enumerate(axes[0]):
         S = np.where(sm.ok[:, None], sm.S[:, :, k], np.nan)
+        what = f"∂ln {quantity} / ∂ln {sm.names[k]}"
         if sm.sweep_key is None or S.shape[0] == 1:
-            ax.plot(sm.r_over_d, S[0])
-            ax.set_ylabel("dln sqrtT / dln p")
+            if sm.ok[0]:
+                ax.plot(sm.r_over_d, S[0], "--" if packed[0] else "-",
+                        label="at the packing limit (not a prediction)" if packed[0] else None)
+                if packed[0]:
+                    ax.legend(fontsize=7)
+            else:
+                ax.text(0.5, 0.5, "solve did not converge\n(summary.json: failed)",
+                        ha="center", va="center", transform=ax.transAxes, color="0.4")
+            ax.set_ylabel(f"{what} [1]")
         else:
-            vmax = np.nanmax(np.abs(S)) or 1.0
-            m = ax.pcolormesh(sm.r_over_d, sm.sweep_values, S, shading="nearest",
-                              cmap="RdBu_r", vmin=-vmax, vmax=vmax)
-            fig.colorbar(m, ax=ax)
-            ax.set_ylabel(sm.sweep_key)
+            finite = np.abs(S[np.isfinite(S)])
+            vmax = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
+            cmap = plt.get_cmap("RdBu_r").copy()
+            cmap.set_bad("0.6")
+            m = ax.pcolormesh(sm.r_over_d, sm.sweep_values, np.ma.masked_invalid(S),
+                              shading="nearest", cmap=cmap, vmin=-vmax, vmax=vmax)
+            cb = fig.colorbar(m, ax=ax)
+            cb.set_label(f"{what} [1]", fontsize=8)
+            edges = _edges(sm.sweep_values, log)
+            lo_e, hi_e = np.minimum(edges[:-1], edges[1:]), np.maximum(edges[:-1], edges[1:])
+            x0, x1 = float(sm.r_over_d.min()), float(sm.r_over_d.max())
+            dx = 0.5 * (sm.r_over_d[1] - sm.r_over_d[0]) if sm.r_over_d.size > 1 else 0.5
+            handles = []
+            for j in np.flatnonzero(~sm.ok):
+                ax.add_patch(Rectangle((x0 - dx, lo_e[j]), x1 - x0 + 2 * dx, hi_e[j] - lo_e[j],
+                                       facecolor="0.6", edgecolor="0.25", hatch="//", lw=0.0))
+            if (~sm.ok).any():
+                handles.append(Patch(facecolor="0.6", edgecolor="0.25", hatch="//",
+                                     label="solve did not converge"))
+            for j in np.flatnonzero(packed):
+                ax.add_patch(Rectangle((x0 - dx, lo_e[j]), x1 - x0 + 2 * dx, hi_e[j] - lo_e[j],
+                                       facecolor="none", edgecolor="tab:red", hatch="xx",
+                                       lw=1.0))
+            if packed.any():
+                handles.append(Patch(facecolor="none", edgecolor="tab:red", hatch="xx",
+                                     label="at the packing limit (not a prediction)"))
+            if handles:
+                ax.legend(handles=handles, fontsize=7, loc="upper center",
+                          bbox_to_anchor=(0.5, -0.2), ncol=1, frameon=False)
+            ax.set_ylabel(_param_label(sm.sweep_key), fontsize=8)
             if log:
                 ax.set_yscale("log")
-        ax.set_xlabel("r/d")
-        ax.set_title(f"dln sqrtT / dln {sm.names[k]}", fontsize=9)
+        ax.set_xlabel(xlabel, fontsize=8)
+        ax.set_title(what, fontsize=9)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+# --------------------------------------------------------------------------- fit
+FIT_OUTPUTS = ("fit.json", "fit.csv", "fit.png", "failure.json")
 
 
 def _parse_init(items, names) -> dict:
@@ -287,7 +530,12 @@ def _parse_init(items, names) -> dict:
             raise UserError(f"--init {item}: must look like NAME=VALUE with NAME a fitted "
                             f"parameter ({', '.join(names)})")
         try:
-            value = float(text)
+            value = parse_float(text.strip())
+        except UserError as exc:
+            raise UserError(f"--init {item}: {exc}") from None
+        if not math.isfinite(value):
+            raise UserError(f"--init {item}: the initial value must be a finite number")
+        try:
             check_value(name, value)
         except ValueError as exc:
             raise UserError(f"--init {item}: {exc}") from None
@@ -295,20 +543,23 @@ def _parse_init(items, names) -> dict:
     return init
 
 
+def _fit_backend(data):
+    """The forward backend a fit of ``data`` uses (:func:`inference.fit.fit_profile`)."""
+    from inference import forward
+
+    return forward.COUETTE if data.z_over_d is None else forward.COUETTE_FIELDS
+
+
 def run_fit(args) -> int:
-    from inference.fit import fit_profile, profile_likelihood
-    from inference.measured import read_profile_csv
+    from inference.measured import check_against_scene, read_profile_csv
     from inference.parameters import resolve_name
 
-    scene, model, params = load_cell(args.scene, args.overrides)
+    scene = load_cell_scene(args.scene, args.overrides)
     names = check_names(args.params, scene)
+    out = Path(args.out)
+    _check_out_dir(out)
     try:
         data = read_profile_csv(args.measured)
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
-    from inference.measured import check_against_scene
-
-    try:
         check_against_scene(data, scene, str(args.measured))
     except ValueError as exc:
         raise UserError(str(exc)) from None
@@ -327,43 +578,97 @@ def run_fit(args) -> int:
                             f"({', '.join(names)})")
     if args.max_iter is not None and not 1 <= args.max_iter <= 100000:
         raise UserError(f"--max-iter={args.max_iter} must be in [1, 100000]")
-    out = Path(args.out)
-    _check_out_dir(out)
 
+    from inference import forward
+    from inference.fit import fit_profile, profile_likelihood
+    from inference.forward import state_validity
+    from inference.parameters import get_value, set_values
+
+    from ._run import WarningLog
+
+    model, params = cell_model(scene)
+    wlog = WarningLog()
+    allow = bool(getattr(args, "allow_packing", False))
+    # the initial state (the scene at the --init values) is judged before any fitting: a
+    # fit that starts on a jammed layer takes its first Jacobian and steps there
+    v0 = np.array([init.get(n, float(np.asarray(get_value(params, n)))) for n in names])
+    p0 = set_values(params, names, v0)
+    ev0 = forward.evaluate(model, p0, backend=_fit_backend(data))
+    block0 = state_validity(scene, model, p0, ev0.Y, ev0.z).block if bool(ev0.ok) else None
+    initial = dict(values=dict(zip(names, map(float, v0))), converged=bool(ev0.ok),
+                   at_packing_limit=_packs(block0), validity=block0)
+    base = dict(command="fit", scene=scene.name, measured=str(args.measured),
+                simulated_data=data.simulated, names=list(names),
+                init={n: init.get(n) for n in names}, dimensions=model.dimensions,
+                cells=model.grid.n, cells_z=model.nz or None)
+    if _packs(block0) and not allow:
+        _log_block(wlog, block0, False)
+        wlog.flush()
+        _refuse(scene, block0, "the initial state (set another start with --init NAME=VALUE)",
+                dict(base, initial_state=initial), out, FIT_OUTPUTS)
     res = fit_profile(model, params, data, names, init=init, method=args.method,
-                      max_iter=args.max_iter, scale_covariance=args.scale_covariance)
+                      max_iter=args.max_iter, scale_covariance=args.scale_covariance,
+                      state=(ev0.Y, ev0.z) if bool(ev0.ok) else None)
+    fitted = set_values(params, res.names, np.asarray(res.values))
+    final_ok = res.Y is not None and bool(np.all(np.isfinite(res.y_model)))
+    block = state_validity(scene, model, fitted, res.Y, res.z).block if final_ok else None
     doc = res.to_dict()
-    doc.update(scene=scene.name, measured=str(args.measured), simulated_data=data.simulated,
-               init={n: init.get(n) for n in names}, dimensions=model.dimensions,
-               quantity=("sqrt(T)/dU at (r, z)" if data.z_over_d is not None else
-                         "depth-averaged sqrt(T)/dU" if model.nz else "sqrt(T)/dU"))
+    point = data.z_over_d is not None
+    doc.update(base, quantity=("sqrt(T)/dU at (r, z)" if point else
+                               "depth-averaged sqrt(T)/dU" if model.nz else "sqrt(T)/dU"),
+               **_validity_doc(block),
+               initial_state={k: v for k, v in initial.items() if k != "validity"})
+    if block is not None:
+        _log_block(wlog, block, allow)
+    elif block0 is not None:
+        _log_block(wlog, block0, allow)
+    if _packs(block0) and not _packs(block):
+        wlog.warn("the initial state is at the packing limit: the fit started on a jammed "
+                  "layer (--init NAME=VALUE sets another start)")
+    if _packs(block) and not allow:
+        wlog.flush()
+        _refuse(scene, block, "the fitted state", doc, out, FIT_OUTPUTS)
     if prof is not None and res.converged:
         pl = profile_likelihood(model, params, data, names, prof, res)
         doc["profile_likelihood"] = dict(
             name=prof, values=pl["values"].tolist(),
             delta_chi2=[_finite_summary(float(v)) for v in pl["delta_chi2"]],
             interval_68=pl["interval"])
+    doc["at_packing_limit"] = _packs(block) or _packs(block0)
+    from inference.measured import profile_columns, profile_comments
+
+    from ._common import write_csv
+
     with OutputStage(out) as st:
         st.write_json("fit.json", doc)
-        cols = [data.r_over_d, data.sqrtT_over_dU, data.sigma, res.y_model, res.residuals]
-        head = "r_over_d,sqrtT_over_dU,sigma,model_sqrtT_over_dU,normalised_residual"
-        if data.z_over_d is not None:
-            cols, head = cols + [data.z_over_d], head + ",z_over_d"
-        np.savetxt(st.path("fit.csv"), np.column_stack(cols), fmt="%.10g", delimiter=",",
-                   comments="", header=head)
-        _plot_fit(data, res, st.path("fit.png"), scene.name)
+        cols = profile_columns(data) + [("model_sqrtT_over_dU", res.y_model),
+                                        ("normalised_residual", res.residuals)]
+        units = {"r_over_d": "d", "z_over_d": "d", "sqrtT_over_dU": "dU", "sigma": "dU",
+                 "model_sqrtT_over_dU": "dU", "normalised_residual": "1"}
+        comments = [c for c in profile_comments(data, model.dimensions)
+                    if c.startswith("quantity:")]
+        comments.insert(0, f"{scene.name}: fit of {', '.join(res.names)} to {args.measured}; "
+                           "normalised_residual = (model - data)/sigma")
+        if _packs(block):
+            comments.append("the fitted state is at the packing limit (not a prediction)")
+        write_csv(st, "fit.csv", cols, units={c: units[c] for c, _ in cols}, comments=comments)
+        _plot_fit(data, res, st.path("fit.png"), scene.name,
+                  depth_averaged=bool(model.nz) and not point, packed=_packs(block))
+    _remove_stale(out, FIT_OUTPUTS, st.names)
+    wlog.flush()
     text = ", ".join(f"{n} = {v:.6g} ± {s:.2g}" for n, v, s in
                      zip(res.names, res.values, res.stderr))
     if not res.converged:
         raise NotConvergedError(f"{scene.name}: fit did not converge ({res.message}); "
                                 f"wrote {out}")
+    packed = " (fitted state at the packing limit)" if _packs(block) else ""
     print(f"{scene.name}: {text}; chi2/dof {res.chi2_per_dof:.3g}, {res.iterations} "
-          f"iterations, {res.n_forward_solves} forward solves; wrote {', '.join(st.names)} "
-          f"to {out}")
+          f"iterations, {res.n_forward_solves} forward solves{packed}; wrote "
+          f"{', '.join(st.names)} to {out}")
     return 0
 
 
-def _plot_fit(data, res, path, title):
+def _plot_fit(data, res, path, title, depth_averaged=False, packed=False):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -374,26 +679,35 @@ def _plot_fit(data, res, path, title):
     label = "simulated data" if data.simulated else "data"
     a.errorbar(data.r_over_d, data.sqrtT_over_dU, data.sigma, fmt="o", ms=3, label=label)
     o = np.argsort(res.r_over_d)
-    a.plot(res.r_over_d[o], res.y_model[o], "-", label="fit")
-    a.set_ylabel("sqrt(T)/dU")
+    fit_label = "fit (at the packing limit: not a prediction)" if packed else "fit"
+    if data.z_over_d is None:
+        a.plot(res.r_over_d[o], res.y_model[o], "--" if packed else "-", label=fit_label)
+    else:  # point values at several depths: the model at each point, not a curve
+        a.plot(res.r_over_d, res.y_model, "x", ms=4, label=fit_label)
+    quantity = ("√T/ΔU at (r, z)" if data.z_over_d is not None else
+                "depth-averaged √T/ΔU" if depth_averaged else "√T/ΔU")
+    a.set_ylabel(f"{quantity} [1]")
     a.legend(fontsize=8)
     pars = ", ".join(f"{n}={v:.4g}±{s:.2g}" for n, v, s in zip(res.names, res.values,
                                                                res.stderr))
-    a.set_title(f"{title}: {pars}; chi2/dof={res.chi2_per_dof:.3g}", fontsize=8)
+    a.set_title(f"{title}: {pars}; χ²/dof={res.chi2_per_dof:.3g}", fontsize=8)
     b.axhline(0.0, color="k", lw=0.5)
     b.plot(res.r_over_d, res.residuals, "o", ms=3)
-    b.set_ylabel("(model-data)/sigma")
-    b.set_xlabel("r/d")
+    b.set_ylabel("(model − data)/σ [1]", fontsize=8)
+    b.set_xlabel("r/d (radius in particle diameters)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def run_synth(args) -> int:
-    from inference.measured import synthesize, write_profile_csv
-    from inference.parameters import SCALAR_NAMES, get_value
+# --------------------------------------------------------------------------- synth
+SYNTH_OUTPUTS = ("measured.csv", "measured.json", "failure.json")
 
-    scene, model, params = load_cell(args.scene, args.overrides)
+
+def run_synth(args) -> int:
+    from inference.parameters import SCALAR_NAMES
+
+    scene = load_cell_scene(args.scene, args.overrides)
     for name, v in (("--noise", args.noise), ("--noise-abs", args.noise_abs)):
         if not (math.isfinite(v) and 0.0 <= v <= 10.0):
             raise UserError(f"{name}={v} must be in [0, 10]")
@@ -402,27 +716,58 @@ def run_synth(args) -> int:
     if args.seed < 0:
         raise UserError(f"--seed={args.seed} must be >= 0")
     out = Path(args.out)
-    if out.suffix.lower() != ".csv":
-        raise UserError(f"--out {out}: must be a .csv file name")
-    if out.is_dir():
-        raise UserError(f"--out {out}: is a folder; give a file name such as {out}/data.csv")
+    _check_out_dir(out)
+
+    from inference import forward
+    from inference.measured import profile_columns, profile_comments, synthesize
+    from inference.parameters import get_value
+
+    from ._common import write_csv
+    from ._run import WarningLog
+
+    model, params = cell_model(scene)
     truth = {n: float(get_value(params, n)) for n in SCALAR_NAMES
              if not (n == "stokes" and scene.dry)}
     shown = [k for k in ("rdiss_scale", "stokes", "nu_mean", "e", "e_w") if k in truth]
     label = f"{scene.name} {' '.join('--set ' + o for o in args.overrides)}".strip()
-    try:
-        data = synthesize(model, params, args.noise, args.seed, noise_abs=args.noise_abs,
-                          label=label, truth={k: truth[k] for k in shown})
-    except RuntimeError as exc:
-        raise NotConvergedError(f"{scene.name}: {exc}") from None
-    from ..scenes.spec import scene_to_dict
-
-    with OutputStage(out.parent if str(out.parent) else Path(".")) as st:
-        write_profile_csv(st.path(out.name), data)
-        st.write_json(out.with_suffix(".json").name, dict(
-            simulated=True, generator="gasgrain synth", noise_rel=args.noise,
-            noise_abs=args.noise_abs, seed=args.seed, true_parameters=truth,
-            scene=scene_to_dict(scene), rows=len(data)))
+    ev = forward.evaluate(model, params)
+    if not bool(ev.ok):
+        raise NotConvergedError(f"{scene.name}: the steady solve did not converge "
+                                "(nothing written)")
+    block = forward.state_validity(scene, model, params, ev.Y, ev.z).block
+    meta = dict(command="synth", simulated=True, generator="gasgrain synth",
+                noise_rel=args.noise, noise_abs=args.noise_abs, seed=args.seed,
+                true_parameters=truth, dimensions=model.dimensions, cells=model.grid.n,
+                cells_z=model.nz or None,
+                quantity="depth-averaged sqrt(T)/dU" if model.nz else "sqrt(T)/dU",
+                **_validity_doc(block))
+    wlog = WarningLog()
+    allow = bool(getattr(args, "allow_packing", False))
+    _log_block(wlog, block, allow)
+    if _packs(block) and not allow:
+        wlog.flush()
+        _refuse(scene, block, "the state to sample", meta, out, SYNTH_OUTPUTS)
+    data = synthesize(model, params, args.noise, args.seed, noise_abs=args.noise_abs,
+                      label=label, truth={k: truth[k] for k in shown}, evaluation=ev)
+    neg = int(np.sum(data.sqrtT_over_dU < 0))
+    if neg:
+        raise UserError(f"--noise {args.noise:g}: the noise made sqrt(T)/dU negative at {neg} "
+                        f"of {len(data)} points, which gasgrain fit rejects; give a smaller "
+                        "--noise or --noise-abs")
+    comments = profile_comments(data, model.dimensions)
+    if _packs(block):
+        comments.append("the sampled state is at the packing limit (not a prediction)")
+    meta["rows"] = len(data)
+    meta["at_packing_limit"] = _packs(block)
+    with OutputStage(out) as st:
+        cols = profile_columns(data)
+        write_csv(st, "measured.csv", cols,
+                  units={"r_over_d": "d", "sqrtT_over_dU": "dU", "sigma": "dU"},
+                  comments=comments)
+        st.write_json("measured.json", meta)
+    _remove_stale(out, SYNTH_OUTPUTS, st.names)
+    wlog.flush()
+    packed = "; the state is at the packing limit" if _packs(block) else ""
     print(f"{scene.name}: wrote SIMULATED profile ({len(data)} rows, noise {args.noise:g}, "
-          f"seed {args.seed}) to {out} and {out.with_suffix('.json')}")
+          f"seed {args.seed}{packed}) to {out / 'measured.csv'} and {out / 'measured.json'}")
     return 0
