@@ -7,7 +7,7 @@ one line on stderr, never a traceback. :func:`run_command` is what ``main`` call
 the output location first (:func:`check_out`), then runs the subcommand.
 
 Output location. :func:`check_out` is the one check of ``--out`` for every subcommand, run
-before any work starts: the folder (or, for ``synth``, the file) must be creatable and
+before any work starts: the folder must be creatable and
 writable, which is tested by creating and removing a probe folder in the nearest existing
 ancestor; anything else exits 2 with one line naming ``--out``.
 
@@ -96,7 +96,7 @@ EMPTY_FIELDS: dict[str, frozenset[str] | str] = {
 DIAGNOSTIC_FILES = frozenset({"failure.json"})
 
 #: Subcommands whose ``--out`` names a file rather than a folder.
-FILE_OUT_COMMANDS = frozenset({"synth"})
+FILE_OUT_COMMANDS: frozenset = frozenset()  # every --out is a folder
 
 
 def check_range(name: str, value: float, lo: float, hi: float, *, lo_open=False, hi_open=False):
