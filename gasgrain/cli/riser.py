@@ -16,12 +16,11 @@ field or file, and nothing is written.
 
 from __future__ import annotations
 
-import json
 import sys
 
 import numpy as np
 
-from ._common import OutputStage, UserError, check_range, default_out, parse_float
+from ._common import OutputStage, UserError, check_range, default_out, parse_float, write_csv
 
 
 def add_parser(subparsers):
@@ -90,8 +89,9 @@ def _load_eos_data(args, rho_s):
     from gasgrain.csvio import read_columns
 
     try:
-        cols, _ = read_columns(args.data, ("eps", "theta", "P"), ("rel_eps", "rel_theta", "rel_P"),
-                               min_rows=1)
+        cols, units = read_columns(args.data, ("eps", "theta", "P"),
+                                   ("rel_eps", "rel_theta", "rel_P"), min_rows=1)
+        _check_units(args.data, units, EOS_UNITS)
         kw = {k: cols[k] for k in ("rel_eps", "rel_theta", "rel_P") if k in cols}
         data = EOSData.from_arrays(cols["eps"], cols["theta"], cols["P"], **kw)
     except ValueError as exc:
@@ -105,6 +105,20 @@ def _load_eos_data(args, rho_s):
                         f"outside [{COMPRESSIBILITY_RANGE[0]:g}, {COMPRESSIBILITY_RANGE[1]:g}] "
                         "(check the units: theta in m2/s2, P in Pa, --rho-s in kg/m3)")
     return data, str(args.data)
+
+
+#: Units a ``--data`` header may state for each column (``theta [m2/s2]``); no unit means these.
+EOS_UNITS = {"eps": ("", "-", "1"), "theta": ("", "m2/s2", "m^2/s^2"), "P": ("", "Pa"),
+             "rel_eps": ("", "-", "1"), "rel_theta": ("", "-", "1"), "rel_P": ("", "-", "1")}
+
+
+def _check_units(path, units, allowed) -> None:
+    """Reject a header unit that is not the one the column is read in (it is never dropped)."""
+    for col, unit in units.items():
+        ok = allowed.get(col, ("",))
+        if unit not in ok:
+            want = " or ".join(f"[{u}]" for u in ok if u) or "no unit"
+            raise ValueError(f"{path}: column {col} has unit [{unit}]; it is read in {want}")
 
 
 #: Allowed P/(rho_s eps theta) of a data point: of order 1 for a granular gas (hard spheres
@@ -170,13 +184,16 @@ def run_eos(args):
     with OutputStage(args.out) as st:
         st.write_json("eos.json", result)
         _plot_eos(st, data, fit, args.g0, rho_s)
-    print("hard spheres (a = b = 0): " + result["hard_sphere_comparison"]["statement"])
+    hs = result["hard_sphere_comparison"]
+    verdict = ("preferred over" if hs["can_distinguish"] else "not distinguished from")
     print(f"a = {v['a']:.4g} ± {fit.stderr['a']:.2g}, b = {v['b']:.4g} ± {fit.stderr['b']:.2g}, "
           f"dilute limit = {fit.dilute_limit['value']:.3f} ± {fit.dilute_limit['stderr']:.2g}, "
           f"cohesive share(0.25) = {fit.cohesive_share_025['value']:.3f} ± "
-          f"{fit.cohesive_share_025['stderr']:.2g}, chi2/dof = {fit.chi2_per_dof:.3g}")
+          f"{fit.cohesive_share_025['stderr']:.2g}, chi2/dof = {fit.chi2_per_dof:.3g}; "
+          f"Eq. 22 {verdict} hard spheres (a = b = 0) (delta chi2 = {hs['delta_chi2']:.3g}, "
+          f"95 % threshold {DCHI2_95_2DOF}); wrote {', '.join(st.names)} to {args.out}")
     if "warning" in result:
-        print("warning: " + result["warning"])
+        print(f"gasgrain: warning: {result['warning']}", file=sys.stderr)
     return 0
 
 
@@ -246,6 +263,23 @@ def _hard_sphere_comparison(data, fit, args, fixed):
     }
 
 
+def _fit_segments(fit, lo, hi, top):
+    """The fitted curve as (kind, eps, y) pieces: ``"data"`` over the data range [lo, hi]
+    (solid) and ``"extrapolation"`` beyond it on either side up to ``top`` (dashed), each
+    extrapolation stopping before the first point where the fit reaches P <= 0."""
+    pieces = []
+    inner = np.linspace(lo, hi, 100)
+    pieces.append(("data", inner, np.asarray(fit.predict(inner))))
+    for side in (np.linspace(lo, 1e-4, 100), np.linspace(hi, top, 200)):
+        if side[0] == side[-1]:
+            continue
+        y = np.asarray(fit.predict(side))
+        keep = np.cumprod(y > 0).astype(bool)  # up to the first P <= 0, outward from the data
+        if keep.sum() >= 2:
+            pieces.append(("extrapolation", side[keep], y[keep]))
+    return pieces
+
+
 def _plot_eos(st, data, fit, g0, rho_s):
     import matplotlib
 
@@ -256,8 +290,9 @@ def _plot_eos(st, data, fit, g0, rho_s):
     from gasgrain.riser import kinetic
 
     t3, t4 = rdata.load_table3(), rdata.load_table4()
-    # Fig. 13: theta measured (Table 4) and from the Table 3 pressures through Eq. 4
-    fig, ax = plt.subplots(figsize=(5, 4))
+    # Fig. 13: theta measured (Table 4) and from the Table 3 pressures through Eq. 4; the
+    # legend sits outside the axes, so it covers no point
+    fig, ax = plt.subplots(figsize=(8.2, 4))
     order = np.argsort(t3["eps_s"])
     suspect = t3["P_s_repeats_W_s"][order]
     for name, style in (("bagnold", "-o"), ("cs", "--s")):
@@ -266,32 +301,41 @@ def _plot_eos(st, data, fit, g0, rho_s):
         line, = ax.plot(t3["eps_s"][order][~suspect], th[~suspect], style, ms=3,
                         label=f"from P (Eq. 4, {name} g0)")
         ax.plot(t3["eps_s"][order][suspect], th[suspect], "x", color=line.get_color(), ms=6,
-                label=f"Table 3 rows with P_s = W_s as printed (suspect), {name} g0")
+                label=f"Table 3 rows with P_s = W_s\nas printed (suspect), {name} g0")
     ax.errorbar(t4["eps_s"], t4["theta"], yerr=rdata.REL_ERRORS["theta"] * t4["theta"], fmt="k^",
                 label="CCD camera (Table 4)")
-    ax.set_xlabel("solid volume fraction ε")
+    ax.set_xlabel("solid volume fraction ε (-)")
     ax.set_ylabel("granular temperature θ (m²/s²)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     fig.tight_layout()
-    fig.savefig(st.path("fig13_temperature.png"), dpi=120)
+    fig.savefig(st.path("fig13_temperature.png"), dpi=120, bbox_inches="tight")
     plt.close(fig)
 
-    # Fig. 14: the equation of state
-    fig, ax = plt.subplots(figsize=(5, 4))
+    # Fig. 14: the equation of state; the fit is solid over the data, dashed where it is
+    # extrapolated, and not drawn where it would give P <= 0
+    fig, ax = plt.subplots(figsize=(5.6, 4.2))
     y = data.P / (rho_s * data.eps * data.theta)
     ax.errorbar(data.eps, y, yerr=y * np.sqrt(data.rel_P**2 + data.rel_theta**2 + data.rel_eps**2),
-                xerr=data.eps * data.rel_eps, fmt="ko", label="data")
-    grid = np.linspace(1e-4, max(0.3, float(data.eps.max())), 200)
-    ax.plot(grid, fit.predict(grid), "b-", label="fit")
+                xerr=data.eps * data.rel_eps, fmt="ko", label="data", zorder=3)
+    top = max(0.3, float(data.eps.max()))
+    grid = np.linspace(1e-4, top, 200)
+    labelled = set()
+    for kind, x, yf in _fit_segments(fit, float(data.eps.min()), float(data.eps.max()), top):
+        label = None
+        if kind not in labelled:
+            label = "fit (data range)" if kind == "data" else "fit, extrapolated"
+            labelled.add(kind)
+        ax.plot(x, yf, "b-" if kind == "data" else "b-.", lw=1.6 if kind == "data" else 1.0,
+                label=label)
     ax.plot(grid, np.asarray(kinetic.hard_sphere_compressibility(grid, e=fit.values["e"], g0=g0)),
             "g:", label="hard spheres (Eq. 4)")
     ax.plot(grid, np.asarray(kinetic.cohesive_compressibility_p2(grid, g0=g0)), "r--",
             label="P2 Eq. 22")
     ax.axhline(1.0, color="0.6", lw=0.8)
-    ax.set_xlabel("solid volume fraction ε")
-    ax.set_ylabel("P/(ρ_s ε θ)")
+    ax.set_xlabel("solid volume fraction ε (-)")
+    ax.set_ylabel("compressibility P/(ρ_s ε θ) (-)")
     ax.set_ylim(0, 4)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(st.path("fig14_eos.png"), dpi=120)
     plt.close(fig)
