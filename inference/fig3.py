@@ -22,6 +22,13 @@ of :math:`\sqrt{T}/\Delta U` at each radial cell centre, and :math:`S` comes fro
 solves at the 2D root; nothing else changes. :attr:`Fig3Case.r_max_response` says where along
 r the re-solved response is largest -- the radius a measurement of :math:`R_{diss}` should
 look at.
+
+Validity. Given the scene (``fig3_cases(..., scene=scene)``), each of the three states of a
+case (base, :math:`(1\pm\delta)R_{diss}`) gets the validity block ``gasgrain solve`` reports
+for a solution (:func:`inference.forward.state_validity`): :attr:`Fig3Case.validity` is the
+base state's block, :attr:`Fig3Case.resolved_validity` those of the two re-solves, and
+:attr:`Fig3Case.at_packing_limit` says whether any of the three reaches the packing limit (a
+jammed layer, where the relative variation is not a prediction).
 """
 
 from __future__ import annotations
@@ -53,6 +60,28 @@ class Fig3Case:
     first_order_minus: np.ndarray
     sensitivity: np.ndarray  # S = dln y / dln R_diss
     converged: bool
+    validity: dict | None = None  # validity block of the base state (None: not assessed)
+    resolved_validity: dict = dataclasses.field(default_factory=dict)  # "plus", "minus"
+
+    @property
+    def packing_states(self) -> list[str]:
+        """Which of the states (``base``, ``plus``, ``minus``) reach the packing limit."""
+        blocks = {"base": self.validity, **self.resolved_validity}
+        return [k for k, b in blocks.items()
+                if b is not None and b["criteria"]["packing"]["violated"]]
+
+    @property
+    def at_packing_limit(self) -> bool:
+        """True when any of the three states reaches the packing limit somewhere."""
+        return bool(self.packing_states)
+
+    @property
+    def packing_r_intervals(self) -> list:
+        """r/d intervals where the packing criterion is violated, over the three states."""
+        blocks = [self.validity, *self.resolved_validity.values()]
+        return [list(map(float, iv)) for b in blocks if b is not None
+                and b["criteria"]["packing"]["violated"]
+                for iv in b["criteria"]["packing"]["r_intervals"]]
 
     @property
     def max_abs_difference(self) -> float:
@@ -84,16 +113,21 @@ class Fig3Case:
             difference_over_variation=self.max_abs_difference / max(self.max_abs_variation,
                                                                     1e-300),
             sensitivity_range=[float(self.sensitivity.min()), float(self.sensitivity.max())],
+            at_packing_limit=self.at_packing_limit, packing_states=self.packing_states,
+            validity=self.validity,
+            resolved_validity={k: v for k, v in self.resolved_validity.items()},
         )
 
 
 def fig3_cases(model, params, nu_values=(0.05, 0.40), delta: float = 0.2, *,
                chunk: int = 8, progress: bool = False,
-               backend=forward.COUETTE) -> list[Fig3Case]:
+               backend=forward.COUETTE, scene=None) -> list[Fig3Case]:
     """Fig. 3 for each ``nu_values`` at the cell ``model, params`` (module docstring).
 
     ``params.rdiss_scale`` is the base multiplier (1 = Sangani's value). All ``3 len(nu)``
-    solves run as one batch (cold, sharded, continuation repair).
+    solves run as one batch (cold, sharded, continuation repair). With ``scene`` (the
+    scene of ``model``), the validity block of every converged state is computed
+    (:attr:`Fig3Case.validity`, :attr:`Fig3Case.resolved_validity`).
     """
     if not 0.0 < delta < 1.0:
         raise ValueError(f"delta={delta} must be in (0, 1)")
@@ -114,10 +148,24 @@ def fig3_cases(model, params, nu_values=(0.05, 0.40), delta: float = 0.2, *,
         r = np.asarray(backend.observables(model, p0, ev.Y[i0], ev.z[i0])["r_over_d"])
         y0 = ev.y[i0]
         S = S_all[i0]
+        blocks = {}
+        if scene is not None:
+            for key, i in (("base", i0), ("plus", ip), ("minus", im)):
+                blocks[key] = _validity(scene, model, pb, ev, i)
         cases.append(Fig3Case(
             nu_mean=float(nu), delta=float(delta), r_over_d=r, y=y0,
             resolved_plus=ev.y[ip] / y0 - 1.0, resolved_minus=ev.y[im] / y0 - 1.0,
             first_order_plus=delta * S, first_order_minus=-delta * S, sensitivity=S,
             converged=bool(ev.ok[i0] and ev.ok[ip] and ev.ok[im]),
+            validity=blocks.get("base"),
+            resolved_validity={k: blocks[k] for k in ("plus", "minus") if k in blocks},
         ))
     return cases
+
+
+def _validity(scene, model, pb, ev, i):
+    """The validity block of batch member ``i`` (None when it did not converge)."""
+    if not bool(ev.ok[i]):
+        return None
+    p = jax.tree.map(lambda a: a[i], pb)
+    return forward.state_validity(scene, model, p, ev.Y[i], ev.z[i]).block

@@ -35,13 +35,14 @@ vs first-order difference).
 from __future__ import annotations
 
 import dataclasses
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from ._common import NotConvergedError, OutputStage, UserError, default_out, parse_float
+from ._common import NotConvergedError, OutputStage, OutsideTheoryError, UserError, \
+    default_out, parse_finite_float, parse_float
+from ._run import WarningLog
 
 
 __all__ = ["Figure", "FIGURES", "register", "add_parser", "run_fig2", "run_fig3"]
@@ -69,25 +70,27 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "figure", help="reproduce a figure of the source papers",
         description="Reproduce a figure of the source papers: " + ", ".join(
-            f"{k} ({_escape(f.help)})" for k, f in FIGURES.items()))
+            f"{k} ({f.help})" for k, f in FIGURES.items()))
     sub = p.add_subparsers(dest="figure", metavar="NAME", parser_class=type(p))
     for name, fig in FIGURES.items():
-        q = sub.add_parser(name, help=_escape(fig.help), description=_escape(fig.help))
+        q = sub.add_parser(name, help=_escape(fig.help), description=fig.help)
         fig.add_arguments(q)
         q.add_argument("--out", default=default_out(f"figure-{name}"), metavar="DIR",
                        help="output folder (default: %(default)s)")
         q.set_defaults(func=fig.run)
-    p.set_defaults(func=_no_figure)
+    p.set_defaults(func=lambda args: _print_help(p))
 
 
 def _escape(text: str) -> str:
     """A help line as argparse wants it: a literal ``%`` written ``%%`` (help strings are
-    %-format templates; ``(+-20 %)`` crashed ``gasgrain figure --help``)."""
+    %-format templates; descriptions are not)."""
     return text.replace("%", "%%")
 
 
-def _no_figure(args) -> int:
-    raise UserError(f"figure: name a figure ({', '.join(FIGURES)})")
+def _print_help(parser) -> int:
+    """Bare ``gasgrain figure``: its help on stdout, exit 0 (as bare ``gasgrain`` does)."""
+    parser.print_help()
+    return 0
 
 
 # --------------------------------------------------------------------------- fig2
@@ -142,6 +145,11 @@ def run_fig2(args) -> int:
 
     result = study.fig2_study(scene, values, progress=True, slip_threshold=args.slip_threshold)
     summary = result.summary()
+    log = WarningLog()
+    for line in summary["geometry_notes"]:
+        log.note(line)
+    for line in summary["warnings"]:
+        log.warn(line)
     if not result.any_converged:
         with OutputStage(out) as st:
             st.write_json("summary.json", summary)
@@ -159,13 +167,8 @@ def run_fig2(args) -> int:
         study.write_csv(result, st.path("fig2.csv"))
         st.write_json("summary.json", summary)
         study.plot_fig2(result, st.path("fig2.png"), title=title)
+    log.flush()  # notes and warnings once each, before the table
     print(result.table())
-    for c in result.cases:
-        if not c.converged:
-            print(f"gasgrain: warning: fig2: {c.label} did not converge (left out of fig2.csv "
-                  "and fig2.png)", file=sys.stderr)
-        for w in c.warnings:  # the validity block of each St (summary.json: cases[].validity)
-            print(f"gasgrain: warning: fig2: {c.label}: {w}", file=sys.stderr)
     width = summary["slip_layer_width_max_over_d"]
     if width is not None:
         print(f"|u_g - u_s| >= {result.slip_threshold:g} dU only within {width:.3g} d of a "
@@ -176,6 +179,10 @@ def run_fig2(args) -> int:
 
 # --------------------------------------------------------------------------- fig3
 FIG3_SCENES = {2: "microgravity-cell", 1: "microgravity-cell-1d"}
+# outputs of ``figure fig3``: removed from --out when a run writes only failure.json
+_FIG3_FILES = ("fig3.csv", "fig3.png", "summary.json", "failure.json")
+FIG3_COLUMNS = ("nu_mean", "r_over_d", "sqrtT_over_dU", "resolved_plus", "resolved_minus",
+                "first_order_plus", "first_order_minus")
 
 
 def _fig3_arguments(q) -> None:
@@ -186,14 +193,20 @@ def _fig3_arguments(q) -> None:
                         "--dimensions 1; P1 Fig. 2 conditions)")
     q.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one scene value, e.g. --set geometry.cells=32 (repeatable)")
-    q.add_argument("--nu", dest="nu", action="append", type=parse_float, default=None,
+    q.add_argument("--nu", dest="nu", action="append", type=parse_finite_float, default=None,
                    metavar="NU", help="mean solid fraction(s) (default: 0.05 and 0.40)")
-    q.add_argument("--delta", type=parse_float, default=0.2,
-                   help="relative change of R_diss (default %(default)s)")
+    q.add_argument("--delta", type=parse_finite_float, default=0.2,
+                   help="relative change of R_diss, in (0, 1) (default %(default)s)")
+    q.add_argument("--allow-packing", action="store_true",
+                   help="write the figure even where a state reaches the packing limit "
+                        "(otherwise: exit 3, failure.json with the validity blocks)")
 
 
-def run_fig3(args) -> int:
-    from .inference import load_cell
+def _fig3_scene(args):
+    """The resolved scene of ``figure fig3`` and the checks that need no solve (exit 2)."""
+    from ..scenes.couette.parameters import check_scene_value
+    from ..scenes.spec import SceneError, load_scene
+    from ._run import record_scene
 
     overrides = list(args.overrides)
     if args.scene is None:
@@ -202,15 +215,18 @@ def run_fig3(args) -> int:
         source = args.scene
         if args.dimensions is not None:
             overrides.insert(0, f"geometry.dimensions={args.dimensions}")  # later --set wins
-    scene, model, params = load_cell(source, overrides)
+    try:
+        scene = load_scene(source, overrides)
+    except SceneError as exc:
+        raise UserError(str(exc)) from None
+    record_scene(scene)
+    if scene.numerics.precision != "float64":
+        raise UserError("numerics.precision=float32: the inverse problems run in float64")
     if scene.dry:
         raise UserError("flow.stokes=inf: Fig. 3 needs the gas (a finite flow.stokes)")
-    if not model.effects.gas_dissipation:
+    if not scene.effects.gas_dissipation:
         raise UserError("effects.gas_dissipation=false: Fig. 3 varies R_diss, which needs it")
-    nus = args.nu or [0.05, 0.40]
-    from ..scenes.couette.parameters import check_scene_value
-    from ..scenes.spec import SceneError
-
+    nus = list(dict.fromkeys(args.nu or [0.05, 0.40]))
     for nu in nus:
         try:
             check_scene_value("--nu", "flow.nu_mean", nu)  # the table's bounds of nu_mean
@@ -221,37 +237,135 @@ def run_fig3(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
+    return scene, nus, out
 
+
+def _nu_label(nu) -> str:
+    return f"nu_mean {nu:g}"
+
+
+def _fig3_packing_failure(scene, cases, summary) -> tuple[dict, str]:
+    """``failure.json`` contents and the one-line message of a run whose states jam."""
+    jammed = [c for c in cases if c.at_packing_limit]
+    parts = []
+    for c in jammed:
+        blocks = {"base": c.validity, **c.resolved_validity}
+        e = max((blocks[k]["criteria"]["packing"] for k in c.packing_states),
+                key=lambda e: e["worst"])
+        r = (e.get("where") or {}).get("r_over_d")
+        where = f" at r/d {r[0]:.4g}-{r[1]:.4g}" if r else ""
+        states = ", ".join({"base": "base R_diss", "plus": f"R_diss x {1 + c.delta:g}",
+                            "minus": f"R_diss x {1 - c.delta:g}"}[k] for k in c.packing_states)
+        parts.append(f"{_nu_label(c.nu_mean)}: nu reaches {e['worst']:.3f}{where} ({states})")
+    limit = jammed[0].validity["packing_limit"] if jammed[0].validity else None
+    fine = [c.nu_mean for c in cases if not c.at_packing_limit]
+    diagnosis = (f"the solid fraction reaches the packing limit {limit:g} of g0 = "
+                 f"{scene.material.g0} in {len(jammed)} of {len(cases)} cases ("
+                 + "; ".join(parts) + "): a jammed layer has no collisional steady state, so "
+                 "its relative variation is not a prediction")
+    suggestions = []
+    if fine:
+        suggestions.append("keep the cases that do not jam: "
+                           + " ".join(f"--nu {nu:g}" for nu in fine))
+    else:
+        suggestions.append("a lower mean solid fraction, e.g. --nu 0.05")
+    suggestions.append("--allow-packing writes the figure anyway, with the jammed states "
+                       "recorded in summary.json and drawn dashed")
+    failure = dict(result="packing_limit", diagnosis=diagnosis, suggestions=suggestions,
+                   at_packing_limit=[c.nu_mean for c in jammed], summary=summary)
+    message = f"fig3: {diagnosis}; try: {suggestions[0]}, or --allow-packing"
+    return failure, message
+
+
+def run_fig3(args) -> int:
+    """Validate everything (exit 2, nothing compiled, no files), run
+    :func:`inference.fig3.fig3_cases` with the validity of every state; a state at the
+    packing limit exits 3 with ``failure.json`` unless ``--allow-packing``; else write
+    fig3.csv, fig3.png and summary.json."""
+    scene, nus, out = _fig3_scene(args)
+
+    from .. import enable_float64
+
+    enable_float64()
     from inference.fig3 import fig3_cases
 
-    cases = fig3_cases(model, params, nus, args.delta, progress=True)
+    from ..scenes.couette import model_from_scene, params_from_scene
+    from ..studies.fig2 import collapse_validity
+
+    model, params = model_from_scene(scene), params_from_scene(scene)
+    cases = fig3_cases(model, params, nus, args.delta, progress=True, scene=scene)
     g0 = scene.material.g0
     note = "" if g0 == "carnahan_starling" else (
         f"g0 = {g0} (P1 used Carnahan-Starling, which lets nu pass random close packing in "
         "the dense outer layer at nu_mean 0.40)")
+    report = collapse_validity(
+        [(_nu_label(c.nu_mean), c.validity) for c in cases], "fig3",
+        packing_note="written with --allow-packing: drawn dashed in fig3.png, the jammed layer "
+                     "shaded grey")
+    depth = "depth-averaged " if model.dimensions == 2 else ""
     summary = dict(
         scene=scene.name, stokes=scene.flow.stokes, g0=g0, note=note, delta=args.delta,
         dimensions=model.dimensions, cells=model.nr,
         cells_z=(model.nz if model.dimensions == 2 else None),
-        profile=("depth average of sqrt(T)/dU over z" if model.dimensions == 2
+        profile=("depth-averaged sqrt(T)/dU (mean over z)" if model.dimensions == 2
                  else "sqrt(T)/dU"),
         effects=dataclasses.asdict(model.effects),
-        quantity="relative variation of sqrt(T)/dU when R_diss -> (1 +- delta) R_diss",
+        quantity=f"relative variation of {depth}sqrt(T)/dU when R_diss -> (1 +- delta) R_diss",
+        allow_packing=bool(args.allow_packing),
+        at_packing_limit=[c.nu_mean for c in cases if c.at_packing_limit],
+        geometry_notes=report["notes"], warnings=report["warnings"],
+        violations_by_criterion=report["counts"],
         cases=[c.summary() for c in cases],
     )
-    rows = [np.column_stack([np.full(c.y.shape, c.nu_mean), c.r_over_d, c.y, c.resolved_plus,
-                             c.resolved_minus, c.first_order_plus, c.first_order_minus])
-            for c in cases]
-    grid = f"{model.nr} x {model.nz}" if model.dimensions == 2 else f"{model.nr}"
-    title = f"P1 Fig. 3: {scene.name} ({model.dimensions}D, {grid}), St={scene.flow.stokes:g}, g0={g0}, R_diss x (1±{args.delta:g})"
-    with OutputStage(out) as st:
-        np.savetxt(st.path("fig3.csv"), np.vstack(rows), fmt="%.10g", delimiter=",",
-                   comments="", header="nu_mean,r_over_d,sqrtT_over_dU,resolved_plus,"
-                                       "resolved_minus,first_order_plus,first_order_minus")
-        st.write_json("summary.json", summary)
-        _plot_fig3(cases, st.path("fig3.png"), title)
+    log = WarningLog()
+    for line in report["notes"]:
+        log.note(line)
+    if summary["at_packing_limit"] and not args.allow_packing:
+        failure, message = _fig3_packing_failure(scene, cases, summary)
+        with OutputStage(out) as st:
+            st.write_json("failure.json", failure)
+        _remove_stale(out, st.names, _FIG3_FILES)
+        raise OutsideTheoryError(message + f"; wrote {out / 'failure.json'}",
+                                 files={"failure.json": out / "failure.json"})
+    for line in report["warnings"]:
+        log.warn(line)
     for c in cases:
-        print(f"nu_mean {c.nu_mean:g}: max |variation| {c.max_abs_variation:.3g} at r/d "
+        if c.at_packing_limit and c.packing_states != ["base"]:
+            log.warn(f"fig3: {_nu_label(c.nu_mean)}: the re-solved state(s) "
+                     f"{', '.join(k for k in c.packing_states if k != 'base')} reach the "
+                     "packing limit (--allow-packing: drawn dashed)")
+    cols = [(name, np.concatenate([np.asarray(v, float) for v in values])) for name, values in (
+        ("nu_mean", [np.full(c.y.shape, c.nu_mean) for c in cases]),
+        ("r_over_d", [c.r_over_d for c in cases]), ("sqrtT_over_dU", [c.y for c in cases]),
+        ("resolved_plus", [c.resolved_plus for c in cases]),
+        ("resolved_minus", [c.resolved_minus for c in cases]),
+        ("first_order_plus", [c.first_order_plus for c in cases]),
+        ("first_order_minus", [c.first_order_minus for c in cases]))]
+    comments = [f"sqrtT_over_dU: the {depth}base profile sqrt(T)/dU"
+                + (" (mean over z of the 2D (r, z) cell)" if depth else " (1D radial cell)"),
+                f"resolved_*: y((1 +- {args.delta:g}) R_diss) / y(R_diss) - 1 from re-solves; "
+                "first_order_*: +- delta dln y/dln R_diss from implicit derivatives"]
+    if summary["at_packing_limit"]:
+        comments.append("at the packing limit (jammed, not a prediction): " + ", ".join(
+            _nu_label(nu) for nu in summary["at_packing_limit"]))
+    grid = f"{model.nr} x {model.nz}" if model.dimensions == 2 else f"{model.nr}"
+    title = (f"P1 Fig. 3: {scene.name} ({model.dimensions}D, {grid}), "
+             f"St={scene.flow.stokes:g}, g0={g0}, R_diss x (1±{args.delta:g})")
+    from ._common import write_csv
+
+    with OutputStage(out) as st:
+        write_csv(st, "fig3.csv", cols, units={"nu_mean": "1", "r_over_d": "d",
+                                               "sqrtT_over_dU": "dU", "resolved_plus": "1",
+                                               "resolved_minus": "1", "first_order_plus": "1",
+                                               "first_order_minus": "1"},
+                  comments=comments)
+        st.write_json("summary.json", summary)
+        plot_fig3(cases, st.path("fig3.png"), title, depth_averaged=bool(depth))
+    _remove_stale(out, st.names, _FIG3_FILES)
+    log.flush()
+    for c in cases:
+        flag = " (at packing limit)" if c.at_packing_limit else ""
+        print(f"nu_mean {c.nu_mean:g}{flag}: max |variation| {c.max_abs_variation:.3g} at r/d "
               f"{c.r_max_response:.4g}, max |re-solved - first order| "
               f"{c.max_abs_difference:.2g}")
     if not all(c.converged for c in cases):
@@ -260,31 +374,59 @@ def run_fig3(args) -> int:
     return 0
 
 
-def _plot_fig3(cases, path, title) -> None:
+def _remove_stale(out: Path, written, names) -> None:
+    """Remove the outputs ``names`` of an earlier run that this run did not write."""
+    for name in names:
+        if name not in written and (out / name).is_file():
+            (out / name).unlink()
+
+
+def plot_fig3(cases, path, title: str = "", *, depth_averaged: bool = True):
+    """One panel per case: the re-solved relative variation (solid; dashed with "(at packing
+    limit)" in the legend when a state of the case jams), the first-order prediction (dotted),
+    the radius of the largest response (grey dash-dot), and the jammed layer (the r range
+    where ``packing`` is violated in any state of the case) shaded light grey. Saves to
+    ``path`` when given; returns the figure's axes."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 4), squeeze=False)
+    from ..studies.fig2 import JAMMED_COLOUR, _union
+
+    quantity = (r"depth-averaged $\sqrt{T}/\Delta U$" if depth_averaged
+                else r"$\sqrt{T}/\Delta U$")
+    fig, axes = plt.subplots(1, len(cases), figsize=(5.2 * len(cases), 4.2), squeeze=False)
     for ax, c in zip(axes[0], cases):
+        for k, (lo, hi) in enumerate(_union(c.packing_r_intervals)):
+            ax.axvspan(lo, hi, color=JAMMED_COLOUR, lw=0, zorder=0,
+                       label="jammed layer (nu at packing)" if k == 0 else None)
         ax.axhline(0.0, color="k", lw=0.5)
-        ax.plot(c.r_over_d, c.resolved_plus, "C0-", label=f"re-solved +{c.delta:g}")
-        ax.plot(c.r_over_d, c.first_order_plus, "C0--", label="first order")
-        ax.plot(c.r_over_d, c.resolved_minus, "C3-", label=f"re-solved -{c.delta:g}")
-        ax.plot(c.r_over_d, c.first_order_minus, "C3--", label="first order")
-        ax.axvline(c.r_max_response, color="0.5", lw=0.8, ls=":",
-                   label=f"largest response, r/d={c.r_max_response:.4g}")
-        ax.set_title(f"nu_mean={c.nu_mean:g}; max|var|={c.max_abs_variation:.2g} at "
-                     f"r/d={c.r_max_response:.4g}; max|diff|={c.max_abs_difference:.2g}",
-                     fontsize=8)
-        ax.set_xlabel("r/d")
-        ax.set_ylabel("relative variation of sqrt(T)/dU")
+        jam = c.at_packing_limit
+        ls, tag = ("--", " (at packing limit)") if jam else ("-", "")
+        ax.plot(c.r_over_d, c.resolved_plus, color="C0", ls=ls,
+                label=f"re-solved, R_diss x {1 + c.delta:g}{tag}")
+        ax.plot(c.r_over_d, c.first_order_plus, color="C0", ls=":", lw=1.6,
+                label="first order")
+        ax.plot(c.r_over_d, c.resolved_minus, color="C3", ls=ls,
+                label=f"re-solved, R_diss x {1 - c.delta:g}{tag}")
+        ax.plot(c.r_over_d, c.first_order_minus, color="C3", ls=":", lw=1.6,
+                label="first order")
+        ax.axvline(c.r_max_response, color="0.5", lw=0.8, ls="-.",
+                   label=f"largest response, r/d = {c.r_max_response:.4g}")
+        ax.set_title(f"mean solid fraction {c.nu_mean:g}{tag}: max |variation| "
+                     f"{c.max_abs_variation:.2g} at r/d {c.r_max_response:.4g};\n"
+                     f"max |re-solved - first order| {c.max_abs_difference:.2g}", fontsize=8)
+        ax.set_xlabel("radius r / d  (d: grain diameter)")
+        ax.set_ylabel(f"relative variation of {quantity}")
         ax.legend(fontsize=7)
-    fig.suptitle(title, fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    if path is not None:
+        fig.savefig(path, dpi=110)
     plt.close(fig)
+    return list(axes[0])
 
 
 register("fig2", "P1 Fig. 2: depth-averaged sqrt(T)/dU against r/d from dry to St = 40, "

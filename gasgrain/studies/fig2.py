@@ -30,6 +30,15 @@ of u_s across the cell (about 0.6 ΔU) and against the slip of the grains at the
 0.2 ΔU), and about the size of the core slip, which P1 calls small. :math:`w` is resolved to
 the cell centres: it is at least the half-width of the first cell whenever a wall cell exceeds
 :math:`s^*`.
+
+Validity. Each converged case carries the validity block of its solution
+(:mod:`gasgrain.scenes.validity`). The study flags, it never refuses: a case whose solid
+fraction reaches the packing limit (the ``packing`` criterion) stays in the results with
+``at_packing_limit = True``, is drawn dashed in the plot with "(at packing limit)" in its
+legend entry, and the r range of its jammed layer is shaded light grey.
+:func:`validity_report` collapses the per-case warnings into one line per violated criterion
+("in 2 of 6 converged cases ...") and the geometry notes (the gap/radius ratio of P1's annulus,
+the same for every case) into one note each.
 """
 
 from __future__ import annotations
@@ -42,8 +51,9 @@ import numpy as np
 
 __all__ = [
     "DEFAULT_STOKES", "SLIP_THRESHOLD", "BOUNDARIES", "CSV_COLUMNS", "SlipAnalysis", "Fig2Case",
-    "Fig2Result", "check_scene", "check_stokes", "boundary_distance", "slip_analysis",
-    "fig2_study", "write_csv", "plot_fig2",
+    "Fig2Result", "CSV_UNITS", "check_scene", "check_stokes", "boundary_distance",
+    "slip_analysis", "fig2_study", "collapse_validity", "validity_report", "csv_columns",
+    "csv_comments", "write_csv", "plot_fig2",
 ]
 
 #: Default Stokes numbers, dry first then decreasing; 40 is the lowest that converges on
@@ -56,6 +66,17 @@ BOUNDARIES = ("inner_bumps", "outer_bumps", "side_wall_z0", "side_wall_zH")
 #: Columns of :func:`write_csv` (long format: one row per Stokes number and radial cell).
 CSV_COLUMNS = ("stokes", "r_over_d", "sqrtT_over_dU", "nu", "us_over_dU", "ug_over_dU",
                "ug_minus_us_max_over_dU")
+#: Units of the CSV columns (cell units, docs/physics.md §1: lengths in d, speeds in dU).
+CSV_UNITS = {"stokes": "1", "r_over_d": "d", "sqrtT_over_dU": "dU", "nu": "1",
+             "us_over_dU": "dU", "ug_over_dU": "dU", "ug_minus_us_max_over_dU": "dU"}
+#: The criteria that are properties of the geometry (notes, the same for every case).
+GEOMETRY_CRITERIA = ("gap_over_radius",)
+#: Short names of the criteria, for the collapsed warning lines.
+CRITERION_LABELS = {
+    "dense_flow": "dense flow (nu > 0.49)", "packing": "packing limit reached (jammed)",
+    "rdiss_fit_range": "R_diss outside Sangani et al.'s fit", "local_stokes": "local St < 10",
+    "cell_stokes": "cell St < 1", "small_slip_wall": "small-slip wall model with |slip| > 0.5",
+}
 
 
 # --------------------------------------------------------------------------- validation
@@ -185,9 +206,24 @@ class Fig2Case:
     def label(self) -> str:
         return "dry" if self.dry else f"St = {self.stokes:g}"
 
+    @property
+    def at_packing_limit(self) -> bool:
+        """True when the solid fraction reaches the packing limit somewhere (the ``packing``
+        criterion of the validity block): a jammed state, flagged and drawn dashed."""
+        return bool(self.converged and self.validity
+                    and self.validity["criteria"]["packing"]["violated"])
+
+    @property
+    def packing_r_intervals(self) -> list:
+        """The r/d intervals of the jammed layer (empty unless :attr:`at_packing_limit`)."""
+        if not self.at_packing_limit:
+            return []
+        return [list(map(float, iv)) for iv in self.validity["criteria"]["packing"]["r_intervals"]]
+
     def summary(self) -> dict:
         out = dict(stokes=self.stokes, label=self.label, converged=self.converged,
-                   newton_iterations=self.newton_iterations)
+                   newton_iterations=self.newton_iterations,
+                   at_packing_limit=self.at_packing_limit)
         if self.converged:
             y = np.asarray(self.profile["sqrtT_over_dU"])
             out.update(sqrtT_over_dU_inner=float(y[0]), sqrtT_over_dU_outer=float(y[-1]),
@@ -216,6 +252,7 @@ class Fig2Result:
 
     def summary(self) -> dict:
         sc, wet = self.scene, [c.slip for c in self.cases if c.slip is not None]
+        report = validity_report(self)
         return dict(
             figure="P1 Fig. 2", scene=sc.name,
             quantity="depth-averaged sqrt(T)/dU against r/d",
@@ -231,6 +268,10 @@ class Fig2Result:
                          "boundaries",
             slip_layer_width_max_over_d=max((s.layer_width_over_d for s in wet), default=None),
             not_converged=[c.stokes for c in self.cases if not c.converged],
+            at_packing_limit=[c.stokes for c in self.cases if c.at_packing_limit],
+            geometry_notes=report["notes"],
+            warnings=report["warnings"],
+            violations_by_criterion=report["counts"],
             cases=[c.summary() for c in self.cases],
         )
 
@@ -306,15 +347,90 @@ def fig2_study(scene, stokes_values=DEFAULT_STOKES, progress: bool = True, *,
         cases.append(Fig2Case(stokes=St, converged=ok, profile=prof, slip=slip, note=note,
                               newton_iterations=int(res.summary.get("newton_iterations", -1)),
                               validity=None if validity is None else validity.block,
-                              warnings=[] if validity is None else list(validity.warnings)))
+                              warnings=[] if validity is None else
+                              [w for _, w in _violations(validity.block)]))
     return Fig2Result(scene=scene, cases=cases, slip_threshold=float(slip_threshold),
                       first_cell_over_d=first)
 
 
+# --------------------------------------------------------------------------- validity
+def _violations(block) -> list[tuple[str, str]]:
+    """``(criterion, warning line)`` of each criterion a validity block violates, the
+    geometry criteria (notes) left out."""
+    if not block:
+        return []
+    names = list(block.get("violated", []))
+    lines = list(block.get("warnings", []))
+    if len(lines) != len(names):  # one line per violated criterion is the block's contract
+        lines = [CRITERION_LABELS.get(n, n.replace("_", " ")) for n in names]
+    return [(n, w) for n, w in zip(names, lines) if n not in GEOMETRY_CRITERIA]
+
+
+def _notes(block) -> list[str]:
+    """The geometry notes of a validity block: ``block["geometry_notes"]``, or, in a block
+    without that key, the warning lines of the geometry criteria."""
+    if not block:
+        return []
+    if "geometry_notes" in block:
+        return list(block["geometry_notes"])
+    return [w for n, w in zip(block.get("violated", []), block.get("warnings", []))
+            if n in GEOMETRY_CRITERIA]
+
+
+def collapse_validity(labelled, prefix: str, packing_note: str = "") -> dict:
+    """The validity of several solved cases in a few lines. ``labelled``: ``(label, block)``
+    per case (``block`` a validity block, or None for a case that was not assessed).
+    Returns ``notes`` (each distinct geometry note once), ``warnings`` (one line per
+    violated criterion, prefixed ``prefix: ``, saying in how many of the assessed cases it
+    is violated and quoting the case where it covers the largest share of the cell) and
+    ``counts`` (criterion -> number of cases). The packing line always names
+    ``--allow-packing`` and ends with ``packing_note`` when given."""
+    done = [(label, b) for label, b in labelled if b]
+    notes = list(dict.fromkeys(n for _, b in done for n in _notes(b)))
+    by: dict[str, list] = {}
+    for label, b in done:
+        for name, line in _violations(b):
+            frac = float(b["criteria"].get(name, {}).get("fraction") or 0.0)
+            by.setdefault(name, []).append((label, line, frac))
+    warnings = []
+    for name, hits in by.items():
+        label, line, _ = max(hits, key=lambda h: h[2])
+        if len(hits) == 1:
+            text = f"{prefix}: {label}: {line}"
+        else:
+            text = (f"{prefix}: {CRITERION_LABELS.get(name, name.replace('_', ' '))} in "
+                    f"{len(hits)} of {len(done)} cases ({', '.join(h[0] for h in hits)}); "
+                    f"largest at {label}: {line}")
+        if name == "packing":
+            if "--allow-packing" not in text:
+                text += "; gasgrain solve refuses such a state unless --allow-packing"
+            if packing_note:
+                text += f"; {packing_note}"
+        warnings.append(text)
+    return dict(notes=notes, warnings=warnings, counts={k: len(v) for k, v in by.items()})
+
+
+def validity_report(result: "Fig2Result") -> dict:
+    """:func:`collapse_validity` over the converged cases of the study, plus one line for
+    the Stokes numbers that did not converge. A study flags, it does not refuse: the packing
+    line says so."""
+    out = collapse_validity(
+        [(c.label, c.validity) for c in result.cases if c.converged], "fig2",
+        packing_note="flagged, not refused (a study): drawn dashed in fig2.png, the jammed "
+                     "layer shaded grey")
+    failed = [c.label for c in result.cases if not c.converged]
+    if failed:
+        out["warnings"].append(
+            f"fig2: {', '.join(failed)} did not converge ({len(failed)} of "
+            f"{len(result.cases)}; left out of fig2.csv and fig2.png)")
+    return out
+
+
 # --------------------------------------------------------------------------- outputs
-def write_csv(result: Fig2Result, path) -> None:
-    """Long-format CSV (:data:`CSV_COLUMNS`), one row per converged St and radial cell; the
-    gas columns are ``nan`` where there is no gas velocity (the dry cell)."""
+def csv_columns(result: Fig2Result) -> list:
+    """The columns of ``fig2.csv`` (:data:`CSV_COLUMNS`, long format: one row per converged St
+    and radial cell), as ``(name, values)``; the gas columns are ``nan`` where there is no gas
+    velocity (the dry cell)."""
     rows = []
     for c in result.cases:
         if not c.converged:
@@ -327,14 +443,66 @@ def write_csv(result: Fig2Result, path) -> None:
         rows.append(np.column_stack([np.full(n, c.stokes), p["r_over_d"], p["sqrtT_over_dU"],
                                      p["nu"], p["us_over_dU"], ug, slip]))
     table = np.vstack(rows) if rows else np.empty((0, len(CSV_COLUMNS)))
-    np.savetxt(path, table, fmt="%.10g", delimiter=",", comments="",
-               header=",".join(CSV_COLUMNS))
+    return [(name, table[:, k]) for k, name in enumerate(CSV_COLUMNS)]
+
+
+def csv_comments(result: Fig2Result) -> list[str]:
+    """The ``# `` comment lines of ``fig2.csv``: what the columns are (depth averages over z
+    of the 2D cell), and the Stokes numbers at the packing limit."""
+    lines = ["depth-averaged over z (2D (r, z) cell): sqrtT_over_dU is the depth average of "
+             "sqrt(T)/dU, nu, us_over_dU and ug_over_dU depth averages; "
+             "ug_minus_us_max_over_dU is the largest |u_g - u_s|/dU over z",
+             "stokes = inf: the dry cell (no gas columns)"]
+    jammed = [c.label for c in result.cases if c.at_packing_limit]
+    if jammed:
+        lines.append("at the packing limit (jammed, not a prediction): " + ", ".join(jammed))
+    return lines
+
+
+class _OneFile:
+    """``write_text(name, text)`` onto one path (what :func:`gasgrain.cli._common.write_csv`
+    writes through)."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def write_text(self, name, text):
+        from pathlib import Path
+
+        Path(self.path).write_text(text, encoding="utf-8")
+
+
+def write_csv(result: Fig2Result, path) -> None:
+    """Write ``fig2.csv`` to ``path``: the comment lines of :func:`csv_comments`, a units line
+    (:data:`CSV_UNITS`), the header and the rows of :func:`csv_columns`
+    (:func:`gasgrain.cli._common.write_csv`; readers skip the ``#`` lines)."""
+    from ..cli._common import write_csv as _write
+
+    _write(_OneFile(path), "fig2.csv", csv_columns(result), units=CSV_UNITS,
+           comments=csv_comments(result))
+
+
+#: Fill colour of the jammed layer (the r range where ``packing`` is violated).
+JAMMED_COLOUR = "0.85"
+
+
+def _union(intervals) -> list:
+    out = []
+    for lo, hi in sorted(intervals):
+        if out and lo <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], hi)
+        else:
+            out.append([lo, hi])
+    return out
 
 
 def plot_fig2(result: Fig2Result, path=None, *, ax=None, title: str = ""):
-    """√T/ΔU (depth average) against r/d, one curve per converged St, in P1's layout: the
+    """Depth-averaged √T/ΔU against r/d, one curve per converged St, in P1's layout: the
     axis runs from the outer bump plane (left, 114d) to the inner one (right, 105d), both
-    marked. Saves to ``path`` when given; returns the axes."""
+    marked. The dry cell is black, the wet cases viridis; a case at the packing limit is drawn
+    dashed with "(at packing limit)" in its legend entry, and the r range of the jammed layer
+    (``packing`` violated in any such case) is shaded light grey, with its own legend entry.
+    Saves to ``path`` when given; returns the axes."""
     import matplotlib
 
     if ax is None:
@@ -343,19 +511,27 @@ def plot_fig2(result: Fig2Result, path=None, *, ax=None, title: str = ""):
 
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(6.0, 4.2))
+        fig, ax = plt.subplots(figsize=(6.4, 4.4))
     r_i, r_o = result.scene.bump_planes
     wet = [c for c in result.cases if c.converged and not c.dry]
     colours = plt.cm.viridis(np.linspace(0.0, 0.85, max(len(wet), 1)))
+    jammed = [c for c in result.cases if c.at_packing_limit]
+    layer = _union([iv for c in jammed for iv in c.packing_r_intervals])
+    for k, (lo, hi) in enumerate(layer):
+        ax.axvspan(lo, hi, color=JAMMED_COLOUR, lw=0, zorder=0,
+                   label=(f"jammed layer (nu at packing): {', '.join(c.label for c in jammed)}"
+                          if k == 0 else None))
     k = 0
     for c in result.cases:
         if not c.converged:
             continue
         if c.dry:
-            style = dict(color="k", ls="--")
+            colour = "k"
         else:
-            style, k = dict(color=colours[k], ls="-"), k + 1
-        ax.plot(c.profile["r_over_d"], c.profile["sqrtT_over_dU"], label=c.label, **style)
+            colour, k = colours[k], k + 1
+        label = c.label + (" (at packing limit)" if c.at_packing_limit else "")
+        ax.plot(c.profile["r_over_d"], c.profile["sqrtT_over_dU"], label=label, color=colour,
+                ls="--" if c.at_packing_limit else "-")
     for x, name, dx, ha in ((r_o, "outer bumps", 3, "left"), (r_i, "inner bumps", -3, "right")):
         ax.axvline(x, color="0.5", lw=0.8, ls=":")
         ax.annotate(f"{name}\n{x:g}d", (x, 1.0), xycoords=("data", "axes fraction"),
@@ -363,8 +539,9 @@ def plot_fig2(result: Fig2Result, path=None, *, ax=None, title: str = ""):
                     fontsize=7, color="0.35")
     ax.set_xlim(r_o, r_i)  # P1: outer bumps left, inner bumps right
     ax.set_ylim(bottom=0.0)
-    ax.set_xlabel("r/d")
-    ax.set_ylabel(r"depth-averaged $\sqrt{T}/\Delta U$")
+    ax.set_xlabel("radius r / d  (d: grain diameter)")
+    ax.set_ylabel(r"depth-averaged $\sqrt{T}\,/\,\Delta U$"
+                  "\n" r"($\Delta U$: relative speed of the bumpy walls)")
     failed = [c.label for c in result.cases if not c.converged]
     if failed:
         ax.text(0.02, 0.02, "not converged: " + ", ".join(failed), transform=ax.transAxes,
