@@ -1,7 +1,18 @@
 """Figures written by ``gasgrain solve``: the radial profile and, in 2D, the field maps.
 
 matplotlib is imported inside each function with the Agg backend, so importing this module is
-cheap and no display is needed. Each function writes one PNG to ``path`` and returns nothing.
+cheap and no display is needed. :func:`profile_figure` and :func:`fields_figure` build and
+return the :class:`matplotlib.figure.Figure`; :func:`plot_profile` and :func:`plot_fields`
+write it as one PNG to ``path``.
+
+Axes carry physical names with the scale of each quantity (lengths in grain diameters d,
+speeds in the wall speed difference ΔU, so every plotted number is dimensionless). The
+coordinate of the planar cell is the distance x from the inner bump plane, that of the
+annulus the radius r. The validity block is drawn apart from the data: on the profile a strip
+axis under the data with one row per violated criterion (and a grey row per geometry note,
+:func:`gasgrain.scenes.validity.draw_strips`); on the field maps an outline per criterion and
+a sparse hatch over the jammed cells (:func:`gasgrain.scenes.validity.shade_field`). The
+profile of a 2D cell is its depth average, and its axis labels say so.
 """
 
 from __future__ import annotations
@@ -12,14 +23,21 @@ from pathlib import Path
 import numpy as np
 
 
-__all__ = ["plot_profile", "plot_fields"]
+__all__ = ["plot_profile", "plot_fields", "profile_figure", "fields_figure", "LABELS",
+           "coordinate_label"]
 
-# (column, axis label) of the three profile panels; u_g shares the last panel with u_s.
-_PANELS = (
-    ("sqrtT_over_dU", r"$\sqrt{T}/\Delta U$"),
-    ("nu", r"solid fraction $\nu$"),
-    ("us_over_dU", r"$u/\Delta U$"),
-)
+#: column -> (physical name, symbol with its scale): the axis and colour-bar labels.
+LABELS = {
+    "sqrtT_over_dU": ("fluctuation speed", r"$\sqrt{T}/\Delta U$"),
+    "T_over_dU2": ("granular temperature", r"$T/\Delta U^2$"),
+    "nu": ("solid volume fraction", r"$\nu$"),
+    "us_over_dU": ("mean solid velocity", r"$u_s/\Delta U$"),
+    "ug_over_dU": ("mean gas velocity", r"$u_g/\Delta U$"),
+}
+# the three profile panels; u_g shares the last panel with u_s
+_PANELS = ("sqrtT_over_dU", "nu", "us_over_dU")
+# the field maps, in this order (T is shown through sqrt(T))
+_MAPS = ("sqrtT_over_dU", "nu", "us_over_dU", "ug_over_dU")
 _COORDS = ("r_over_d", "z_over_d", "r", "z", "x_over_d", "y_over_d")
 
 
@@ -32,44 +50,88 @@ def _pyplot():
     return plt
 
 
-def plot_profile(profile: Mapping[str, np.ndarray], path: str | Path, *,
-                 planes: Sequence[float] = (), title: str = "", validity=None) -> None:
-    """Three panels against r/d: √T/ΔU, ν, and u_s/ΔU (with u_g/ΔU when present).
+def coordinate_label(planar: bool = False) -> str:
+    """The x-axis label of a profile: radius r/d, or for the planar cell the distance x/d
+    from the inner bump plane."""
+    if planar:
+        return r"distance from the inner bump plane $x/d$"
+    return r"radius $r/d$"
+
+
+def _label(column: str, depth_averaged: bool = False) -> str:
+    name, symbol = LABELS.get(column, (column.replace("_", " "), ""))
+    text = f"{name} {symbol}".strip()
+    return f"depth-averaged {text}" if depth_averaged else text
+
+
+def _strip_rows(validity) -> int:
+    from ..scenes.validity import GEOMETRY_CRITERIA
+
+    block = validity.block if hasattr(validity, "block") else validity
+    crit = block["criteria"]
+    notes = sum(1 for n in GEOMETRY_CRITERIA if crit.get(n, {}).get("exceeded"))
+    return len(block["violated"]) + notes
+
+
+def profile_figure(profile: Mapping[str, np.ndarray], *, planes: Sequence[float] = (),
+                   title: str = "", validity=None, planar: bool = False,
+                   depth_averaged: bool = False):
+    """The profile figure: √T/ΔU, ν and u_s/ΔU (with u_g/ΔU when present) against r/d (x/d
+    for the planar cell), and under them the validity strips when ``validity`` is given.
 
     Parameters
     ----------
     profile : mapping of column name -> 1D array
         Needs ``r_over_d``, ``sqrtT_over_dU``, ``nu``, ``us_over_dU``; ``ug_over_dU`` optional.
-    path : path of the PNG to write.
-    planes : positions (in r/d) of the bump-centre planes, drawn as dashed lines.
+    planes : positions (in d) of the bump-centre planes, drawn as dotted lines.
     title : figure title.
     validity : the ``validity`` block of the solution (or a
-        :class:`gasgrain.scenes.validity.Validity`), optional: the r intervals where a local
-        validity criterion is violated are shaded on every panel.
+        :class:`gasgrain.scenes.validity.Validity`), optional: one strip row per violated
+        criterion over the r intervals where it is violated, one grey row per geometry note.
+    planar : the planar cell (x axis: distance from the inner bump plane).
+    depth_averaged : the profile is the depth average of a 2D cell (the labels say so).
     """
     plt = _pyplot()
-    r = np.asarray(profile["r_over_d"])
-    fig, axes = plt.subplots(3, 1, figsize=(6.0, 7.5), sharex=True, constrained_layout=True)
-    for ax, (column, label) in zip(axes, _PANELS):
+    r = np.asarray(profile["r_over_d"], dtype=float)
+    rows = _strip_rows(validity) if validity is not None else 0
+    heights = [3.0, 3.0, 3.0]
+    if validity is not None:
+        heights.append(0.55 + 0.32 * max(rows, 1))
+    fig, axes = plt.subplots(len(heights), 1, figsize=(6.4, 0.8 + 0.72 * sum(heights)),
+                             sharex=True, constrained_layout=True,
+                             gridspec_kw=dict(height_ratios=heights))
+    gas = "ug_over_dU" in profile
+    for ax, column in zip(axes, _PANELS):
         ax.plot(r, np.asarray(profile[column]), "-", color="C0",
                 label="solids" if column == "us_over_dU" else None)
-        if column == "us_over_dU" and "ug_over_dU" in profile:
+        label = _label(column, depth_averaged)
+        if column == "us_over_dU" and gas:
             ax.plot(r, np.asarray(profile["ug_over_dU"]), "--", color="C1", label="gas")
             ax.legend(loc="best", fontsize="small")
+            label = ("depth-averaged " if depth_averaged else "") + r"mean velocity $u/\Delta U$"
         for x in planes:
             ax.axvline(float(x), color="0.5", lw=0.8, ls=":")
-        ax.set_ylabel(label)
+        ax.set_ylabel(label, fontsize="small")
         ax.grid(alpha=0.3)
+    lo = min([float(r.min())] + [float(x) for x in planes])
+    hi = max([float(r.max())] + [float(x) for x in planes])
     if validity is not None:
-        from ..scenes.validity import shade_profile
+        from ..scenes.validity import draw_strips
 
-        for k, ax in enumerate(axes):
-            if shade_profile(ax, validity, label=(k == 0)) and k == 0:
-                ax.legend(loc="best", fontsize="x-small", title="outside the theory",
-                          title_fontsize="x-small")
-    axes[-1].set_xlabel(r"$r/d$  (dotted: bump-centre planes)" if planes else r"$r/d$")
+        draw_strips(axes[3], validity, (lo, hi), walls=planes)
+    axes[-1].set_xlim(lo, hi)
+    xlabel = coordinate_label(planar)
+    axes[-1].set_xlabel(xlabel + ("  (dotted: bump-centre planes)" if planes else ""))
     if title:
-        fig.suptitle(title, fontsize="medium")
+        fig.suptitle(title + ("\n(depth averages of the 2D cell)" if depth_averaged else ""),
+                     fontsize="medium")
+    return fig
+
+
+def plot_profile(profile: Mapping[str, np.ndarray], path: str | Path, **kwargs) -> None:
+    """Write :func:`profile_figure` (same keyword arguments) to the PNG ``path``."""
+    plt = _pyplot()
+    fig = profile_figure(profile, **kwargs)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
@@ -78,57 +140,62 @@ def _split_fields(fields: Mapping[str, np.ndarray]):
     arrays = {k: np.asarray(v) for k, v in fields.items()}
     coords = {k: v for k, v in arrays.items() if k in _COORDS or v.ndim == 1}
     maps = {k: v for k, v in arrays.items() if k not in coords and v.ndim == 2}
-    return coords, maps
+    order = [k for k in _MAPS if k in maps]
+    shown = order + [k for k in maps if k not in order and not (
+        k == "T_over_dU2" and "sqrtT_over_dU" in maps)]
+    return coords, {k: maps[k] for k in shown}
 
 
-def _axes_for(shape, coords):
-    """Coordinates (x along axis 0, y along axis 1) matching ``shape``, or index ranges."""
-    names = list(coords)
-    first = [n for n in names if coords[n].shape in (shape, (shape[0],))]
-    second = [n for n in names if coords[n].shape in (shape, (shape[1],)) and n not in first[:1]]
-    if first and second:
-        a, b = coords[first[0]], coords[second[0]]
-        if a.ndim == 1 and b.ndim == 1:
-            a, b = np.meshgrid(a, b, indexing="ij")
-        if a.shape == shape and b.shape == shape:
-            return a, b, first[0], second[0]
-    i, j = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
-    return i, j, "index 0", "index 1"
+def fields_figure(fields: Mapping[str, np.ndarray], *, title: str = "", validity=None,
+                  planar: bool = False):
+    """One colour map per field of a 2D (r, z) solution: √T/ΔU, ν, u_s/ΔU (and u_g/ΔU), each
+    against r/d (x/d planar) and the height z/d, with a labelled colour bar; T/ΔU² is shown
+    through √T. Other 2D arrays follow, under their own names.
 
-
-def plot_fields(fields: Mapping[str, np.ndarray], path: str | Path, *, title: str = "",
-                validity=None) -> None:
-    """One colour map per 2D field of a 2D (r, z) solution.
-
-    1D arrays (and arrays named ``r_over_d``, ``z_over_d``, ...) are taken as coordinates; each
-    2D array is drawn against the coordinates whose shapes match it (its indices otherwise).
-    ``validity`` (a :class:`gasgrain.scenes.validity.Validity`, optional): the cells where a
-    local validity criterion is violated are overlaid as semi-transparent masks.
-    """
+    ``fields``: ``r_over_d`` (nr,), ``z_over_d`` (nz,) and maps of shape (nr, nz); without
+    the coordinates the maps are drawn against cell indices. ``validity`` (a
+    :class:`gasgrain.scenes.validity.Validity`, optional): the cells where a local criterion
+    is violated are outlined on every map (the jammed cells also sparsely hatched), with a
+    legend on the first map. There are as many panels as maps (no empty panels)."""
     plt = _pyplot()
     coords, maps = _split_fields(fields)
     n = max(len(maps), 1)
-    ncols = min(n, 3)
+    ncols = 2 if n == 4 else min(n, 3)
     nrows = -(-n // ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows),
-                             squeeze=False, constrained_layout=True)
-    flat = axes.ravel()
-    for ax, (name, value) in zip(flat, maps.items()):
-        x, y, xlabel, ylabel = _axes_for(value.shape, coords)
-        mesh = ax.pcolormesh(x, y, value, shading="auto")
-        fig.colorbar(mesh, ax=ax)
-        if validity is not None and hasattr(validity, "masks") and xlabel != "index 0":
+    fig = plt.figure(figsize=(4.6 * ncols, 3.5 * nrows + 0.4), constrained_layout=True)
+    gs = fig.add_gridspec(nrows, ncols)
+    r = coords.get("r_over_d")
+    z = coords.get("z_over_d")
+    for k, (name, value) in enumerate(maps.items()):
+        ax = fig.add_subplot(gs[k // ncols, k % ncols])
+        fits = (r is not None and z is not None and value.shape == (np.size(r), np.size(z)))
+        if fits:
+            x, y = np.asarray(r, float), np.asarray(z, float)
+            xlabel, ylabel = coordinate_label(planar), r"height above the bottom wall $z/d$"
+        else:
+            x, y = np.arange(value.shape[0]), np.arange(value.shape[1])
+            xlabel, ylabel = "radial cell index", "axial cell index"
+        mesh = ax.pcolormesh(x, y, value.T, shading="nearest", cmap="viridis")
+        fig.colorbar(mesh, ax=ax, label=_label(name))
+        if validity is not None and hasattr(validity, "masks") and fits:
             from ..scenes.validity import shade_field
 
-            shade_field(ax, coords[xlabel], coords[ylabel], validity)
-        ax.set_title(name, fontsize="small")
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel(ylabel)
-    for ax in flat[len(maps):]:
-        ax.axis("off")
+            shade_field(ax, x, y, validity, legend=(k == 0))
+        ax.set_title(LABELS.get(name, (name.replace("_", " "),))[0], fontsize="small")
+        ax.set_xlabel(xlabel, fontsize="small")
+        ax.set_ylabel(ylabel, fontsize="small")
     if not maps:
-        flat[0].text(0.5, 0.5, "no 2D fields", ha="center", va="center")
+        ax = fig.add_subplot(gs[0, 0])
+        ax.text(0.5, 0.5, "no 2D fields", ha="center", va="center")
+        ax.set_axis_off()
     if title:
         fig.suptitle(title, fontsize="medium")
+    return fig
+
+
+def plot_fields(fields: Mapping[str, np.ndarray], path: str | Path, **kwargs) -> None:
+    """Write :func:`fields_figure` (same keyword arguments) to the PNG ``path``."""
+    plt = _pyplot()
+    fig = fields_figure(fields, **kwargs)
     fig.savefig(path, dpi=110)
     plt.close(fig)

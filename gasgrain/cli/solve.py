@@ -4,11 +4,16 @@
 TOML file, applies the overrides, validates everything (a bad scene exits 2 and writes
 nothing), then calls :func:`gasgrain.scenes.couette.solve_scene`. On success it writes
 
-- ``profile.csv``: ``r_over_d, nu, T_over_dU2, sqrtT_over_dU, us_over_dU[, ug_over_dU]``
-  (header row, ``%.10g``; lengths in d, speeds in ΔU, T in ΔU²);
-- ``summary.json``: the solver summary (convergence, balances, warnings, timing) plus the
-  full scene under ``"scene"``;
-- ``profile.png``; and in 2D ``fields.npz`` and ``fields.png``.
+- ``profile.csv``: the columns ``r_over_d, nu, T_over_dU2, sqrtT_over_dU, us_over_dU[,
+  ug_over_dU]`` in this order, the coordinate first (:data:`PROFILE_COLUMNS`), after ``# ``
+  comment lines (the scene; in 2D that the profile is depth-averaged; for the planar cell
+  that ``r_over_d`` is the distance from the inner bump plane) and a ``# units:`` line
+  (lengths in d, speeds in ΔU, T in ΔU², ν dimensionless); ``%.10g``; readers skip the
+  ``#`` lines (:func:`gasgrain.cli._common.write_csv`);
+- ``summary.json``: the solver summary (convergence, balances, the validity block,
+  warnings, geometry notes, timing) plus the full scene under ``"scene"``;
+- ``profile.png`` (the profile, and under it the validity strips); and in 2D
+  ``fields.npz`` and ``fields.png`` (the maps, with the validity outlines).
 
 A solve that does not converge writes only ``failure.json`` (the failure mode and its
 diagnosis, residual history, dominant equation and location, the extremes of the last iterate
@@ -18,11 +23,19 @@ converges to a state with the solid fraction at or beyond the packing limit of i
 anywhere (the ``packing`` criterion of the validity block, :mod:`gasgrain.scenes.validity`):
 a jammed layer has no collisional steady state, so the numbers are not a prediction;
 ``failure.json`` then holds the diagnosis and the validity block, and ``--allow-packing``
-writes the solution anyway (exit 0, the violation in ``summary.json`` and on stderr). Every
-other violated validity criterion prints one ``gasgrain: warning:`` line on stderr and is
-shaded on the plots. Output files of an earlier
-run in the same folder that this run did not rewrite are removed, so the folder always
-describes one run.
+writes the solution anyway (exit 0, the violation in ``summary.json`` and on stderr); the
+one-line message names ``--allow-packing``. Every other violated validity criterion prints
+one ``gasgrain: warning:`` line on stderr (each distinct line once,
+:class:`gasgrain.cli._run.WarningLog`) and is drawn on the plots. A property of the
+geometry outside the theory (P1's annulus: gap / mean radius > 1/15) is not a violated
+criterion: it prints once as ``gasgrain: note:`` and is kept under ``geometry_notes``.
+Output files of an earlier run in the same folder that this run did not rewrite are
+removed, so the folder always describes one run.
+
+``gasgrain scenes`` lists the built-in scenes; those that reach the packing limit at their
+defaults, so that ``gasgrain solve`` exits 3 on them unless ``--allow-packing``, are marked
+with the reason (:data:`PACKING_SCENES`: a fact recorded here from solving them, not
+computed at listing time; a test solves them to keep it true).
 """
 
 from __future__ import annotations
@@ -43,6 +56,22 @@ __all__ = ["add_parser", "run_scenes", "run_solve", "OUTPUT_FILES"]
 OUTPUT_FILES = ("profile.csv", "summary.json", "profile.png", "fields.npz", "fields.png",
                 "failure.json")
 PROFILE_COLUMNS = ("r_over_d", "nu", "T_over_dU2", "sqrtT_over_dU", "us_over_dU")
+#: Units of the profile columns (dimensionless cell units, docs/physics.md §1).
+PROFILE_UNITS = {"r_over_d": "d", "nu": "-", "T_over_dU2": "dU^2", "sqrtT_over_dU": "dU",
+                 "us_over_dU": "dU", "ug_over_dU": "dU"}
+
+#: Built-in scenes that reach the packing limit at their defaults (``gasgrain solve`` exits 3
+#: unless ``--allow-packing``) -> why. Recorded from solving them at their defaults;
+#: tests/cli/test_first_hour_solve.py solves them and the unmarked 1D scenes to keep it true.
+PACKING_SCENES = {
+    "microgravity-cell-1d": (
+        "reaches packing at its default St 50 (nu 0.638 at the outer wall: the centripetal "
+        "pressure compresses the outer layer); exits 3 unless --allow-packing; try "
+        "microgravity-cell-dilute or --set flow.nu_mean=0.3"),
+    "microgravity-cell-gas": (
+        "reaches packing at its default St 50 like microgravity-cell-1d (nu 0.638 at the "
+        "outer wall); exits 3 unless --allow-packing"),
+}
 
 
 def add_parser(subparsers) -> None:
@@ -103,7 +132,9 @@ def run_scenes(args) -> int:
     scenes = builtin_scenes()
     width = max(map(len, scenes))
     for name, description in scenes.items():
-        print(f"{name:<{width}}  {description}")
+        mark = f" [needs --allow-packing: {PACKING_SCENES[name]}]" if name in PACKING_SCENES \
+            else ""
+        print(f"{name:<{width}}  {description}{mark}")
     return 0
 
 
@@ -124,15 +155,28 @@ def _check_out(out: Path) -> None:
         raise UserError(f"--out {out}: exists and is not a folder")
 
 
-def _profile_table(profile) -> tuple[list[str], np.ndarray]:
-    names = list(profile)
+def _profile_columns(profile) -> list[tuple[str, np.ndarray]]:
+    """The profile columns in their fixed order: :data:`PROFILE_COLUMNS`, then
+    ``ug_over_dU``, then any other column in the solver's order."""
     missing = [c for c in PROFILE_COLUMNS if c not in profile]
     if missing:
         raise RuntimeError(f"solver profile lacks the columns {missing}")
-    columns = [np.asarray(profile[n], dtype=float) for n in names]
-    if any(c.ndim != 1 or c.shape != columns[0].shape for c in columns):
+    order = list(PROFILE_COLUMNS) + ["ug_over_dU"]
+    names = [c for c in order if c in profile] + [c for c in profile if c not in order]
+    columns = [(n, np.asarray(profile[n], dtype=float)) for n in names]
+    if any(c.ndim != 1 or c.shape != columns[0][1].shape for _, c in columns):
         raise RuntimeError("solver profile columns must be 1D arrays of one length")
-    return names, np.column_stack(columns)
+    return columns
+
+
+def _profile_comments(scene) -> list[str]:
+    lines = [f"gasgrain solve {scene.name}: steady profile at the cell centres"]
+    if scene.geometry.dimensions == 2:
+        lines.append("depth-averaged: each value is the average over the depth z of the 2D "
+                     "cell (the (r, z) maps are in fields.npz)")
+    if scene.geometry.kind == "planar":
+        lines.append("planar cell: r_over_d is the distance from the inner bump plane")
+    return lines
 
 
 def _all_finite(result) -> bool:
@@ -180,9 +224,15 @@ def _failure_message(scene, summary, failure) -> str:
 
 
 def _print_warnings(summary) -> None:
-    """One ``gasgrain: warning:`` line per warning (one per violated validity criterion)."""
-    for warning in summary.get("warnings") or []:
-        print(f"gasgrain: warning: {warning}", file=sys.stderr)
+    """The geometry notes (``gasgrain: note:``) and the warnings (``gasgrain: warning:``, one
+    per violated validity criterion) of a summary, each distinct line once."""
+    from ._run import WarningLog
+
+    log = WarningLog()
+    for note in summary.get("geometry_notes") or []:
+        log.note(note)
+    log.extend(summary.get("warnings"))
+    log.flush()
 
 
 def _packing_failure(scene, summary, validity) -> tuple[dict, str]:
@@ -209,7 +259,7 @@ def _packing_failure(scene, summary, validity) -> tuple[dict, str]:
                    suggestions=suggestions, summary={**summary, "converged": False,
                                                      "numerically_converged": True})
     message = (f"{scene.name}: Newton converged, but {diagnosis}; try: "
-               f"{suggestions[0]}")
+               f"{suggestions[0]}, or --allow-packing to write the solution anyway")
     return failure, message
 
 
@@ -242,6 +292,8 @@ def run_solve(args) -> int:
             "the solver reported convergence but the profile holds non-finite values: report "
             "this scene as a bug")
     validity = summary.get("validity")
+    if validity and "geometry_notes" not in summary:
+        summary["geometry_notes"] = list(validity.get("geometry_notes") or [])
     packing = bool(converged and validity and validity["criteria"]["packing"]["violated"])
     if packing and not getattr(args, "allow_packing", False):
         failure, message = _packing_failure(scene, summary, validity)
@@ -262,19 +314,25 @@ def run_solve(args) -> int:
 
     from . import plots
 
-    names, table = _profile_table(result.profile)
+    from ._common import write_csv
+
+    columns = _profile_columns(result.profile)
+    planar = scene.geometry.kind == "planar"
+    two_d = scene.geometry.dimensions == 2
     title = f"{scene.name}: St={scene.flow.stokes:g}, nu_mean={scene.flow.nu_mean:g}"
     with OutputStage(out) as st:
-        np.savetxt(st.path("profile.csv"), table, fmt="%.10g", delimiter=",",
-                   header=",".join(names), comments="")
+        write_csv(st, "profile.csv", columns,
+                  units={n: PROFILE_UNITS[n] for n, _ in columns if n in PROFILE_UNITS},
+                  comments=_profile_comments(scene))
         st.write_json("summary.json", summary)
         plots.plot_profile(result.profile, st.path("profile.png"), planes=scene.bump_planes,
-                           title=title, validity=validity)
+                           title=title, validity=validity, planar=planar,
+                           depth_averaged=two_d)
         if result.fields is not None:
             fields = {k: np.asarray(v) for k, v in result.fields.items()}
             np.savez(st.path("fields.npz"), **fields)
             plots.plot_fields(fields, st.path("fields.png"), title=title,
-                              validity=getattr(result, "validity", None))
+                              validity=getattr(result, "validity", None), planar=planar)
     _remove_stale(out, st.names)
 
     _print_warnings(summary)

@@ -52,20 +52,38 @@ The criteria (``CRITERIA``; each has a bound, a source and a reason)
     ``fraction`` of this criterion is of the bumpy-wall area, not of the cell volume.
 ``gap_over_radius``
     :math:`W/\bar r > 1/15`: P1 neglects the secondary flows driven by the centripetal
-    acceleration only below this ratio (P1, section "Theory"; docs/physics.md §5.2). Global:
-    when violated, the whole cell is affected (``fraction = 1``). Never violated by the
-    planar cell.
+    acceleration only below this ratio (P1, section "Theory"; docs/physics.md §5.2). A
+    property of the geometry, true of every solution in the cell (P1's annulus, 9/109.5,
+    always exceeds it): it is a *geometry note*, never a violated criterion. Its entry has
+    ``violated = False``, ``exceeded`` (the bound is exceeded), ``fraction = 1`` and the
+    whole cell as ``where`` when exceeded; the note line is in ``geometry_notes``. Never
+    exceeded by the planar cell.
 
 The block
 ---------
 ``{"valid": bool, "violated": [names], "criteria": {name: entry}, "warnings": [lines],
-"packing_limit": ν_m, "g0": name}``, each entry with ``violated``, ``fraction`` (of the cell
-volume; of the wall area for ``small_slip_wall``), ``where`` (``{"r_over_d": [lo, hi]}`` and,
-in 2D, ``"z_over_d"``; the bounding box of the violating cells' extents, or None),
-``r_intervals`` (contiguous r intervals of the violation, for shading), ``worst`` (the most
-extreme value of the criterion's quantity), ``bound``, ``quantity``, ``applies`` (False when
-the criterion does not apply to the scene, e.g. ``local_stokes`` in a dry cell) and
-``source``.
+"geometry_notes": [lines], "packing_limit": ν_m, "g0": name}``.
+
+``violated`` lists the criteria the solution violates (in :data:`CRITERIA` order; never a
+geometry note), ``valid`` is True when that list is empty, ``warnings`` has one line per
+violated criterion, and ``geometry_notes`` one line per property of the geometry that lies
+outside the theory (:data:`GEOMETRY_CRITERIA`; the same for every solution of a cell, so a
+run prints it once, as ``gasgrain: note:``, however many cells it solves).
+
+Each entry of ``criteria`` has ``violated``, ``scope`` (``"cell"``: a local criterion with
+cell masks; ``"global"``: a scene number, the whole cell; ``"wall"``: the bumpy walls;
+``"geometry"``: a geometry note, with ``exceeded`` in place of ``violated``), ``fraction``
+(of the cell volume; of the wall area for ``small_slip_wall``), ``where``
+(``{"r_over_d": [lo, hi]}`` and, in 2D, ``"z_over_d"``; the bounding box of the violating
+cells' extents, or None), ``r_intervals`` (contiguous r intervals of the violation, for
+shading), ``worst`` (the most extreme value of the criterion's quantity), ``bound``,
+``quantity``, ``applies`` (False when the criterion does not apply to the scene, e.g.
+``local_stokes`` in a dry cell), ``detail`` and ``source``.
+
+Logging. :func:`log_validity` sends a block's warnings to the ``"gasgrain"`` logger
+(:mod:`logging`) at WARNING and its geometry notes at INFO; the cell driver does so when a
+Python caller asks (``solve_scene(scene, log_validity=True)``). Without a logging
+configuration Python prints WARNING records on stderr.
 
 Examples
 --------
@@ -74,10 +92,12 @@ Examples
 >>> f = CellFields(r=r, nu=np.full(64, 0.3), T=np.full(64, 0.01), volume=r)
 >>> s = CellSettings(packing=0.64, g0="torquato", tau_s=450.0, gap_over_radius=9 / 109.5)
 >>> v = assess(f, s)
->>> v.violated
-['gap_over_radius']
->>> v.block["criteria"]["packing"]["violated"], v.block["criteria"]["gap_over_radius"]["fraction"]
-(False, 1.0)
+>>> v.violated, v.valid
+([], True)
+>>> v.block["criteria"]["gap_over_radius"]["exceeded"], len(v.notes)
+(True, 1)
+>>> v.block["criteria"]["packing"]["violated"]
+False
 """
 
 from __future__ import annotations
@@ -91,9 +111,10 @@ import numpy as np
 
 __all__ = [
     "CRITERIA", "DENSE_FLOW_NU", "PACKING_REL_TOL", "RDISS_FIT_NU_MAX", "LOCAL_STOKES_MIN",
-    "CELL_STOKES_MIN", "SMALL_SLIP_XI_MAX", "GAP_OVER_RADIUS_MAX", "CellFields", "WallSlip",
-    "CellSettings", "Validity", "assess", "assess_scene", "settings_from_scene",
-    "fields_from_solution", "shade_profile", "shade_field",
+    "CELL_STOKES_MIN", "SMALL_SLIP_XI_MAX", "GAP_OVER_RADIUS_MAX", "GEOMETRY_CRITERIA",
+    "CellFields", "WallSlip", "CellSettings", "Validity", "assess", "assess_scene",
+    "settings_from_scene", "fields_from_solution", "geometry_notes", "log_validity",
+    "LABELS", "shade_profile", "shade_field", "draw_strips",
 ]
 
 #: Freezing point of hard spheres (Hoover & Ree 1968; Torquato 1995): onset of dense flow.
@@ -113,6 +134,16 @@ GAP_OVER_RADIUS_MAX = 1.0 / 15.0
 
 CRITERIA = ("dense_flow", "packing", "rdiss_fit_range", "local_stokes", "cell_stokes",
             "small_slip_wall", "gap_over_radius")
+#: The criteria that are properties of the geometry: reported as notes, never violated.
+GEOMETRY_CRITERIA = ("gap_over_radius",)
+_SCOPES = {"dense_flow": "cell", "packing": "cell", "rdiss_fit_range": "cell",
+           "local_stokes": "cell", "cell_stokes": "global", "small_slip_wall": "wall",
+           "gap_over_radius": "geometry"}
+#: Plot and legend labels of the criteria.
+LABELS = {"dense_flow": "dense flow (nu > 0.49)", "packing": "at packing (jammed)",
+          "rdiss_fit_range": "R_diss fit extrapolated", "local_stokes": "local St < 10",
+          "cell_stokes": "cell St < 1", "small_slip_wall": "small-slip wall model, |slip| > 0.5",
+          "gap_over_radius": "gap/radius > 1/15"}
 
 _SOURCES = {
     "dense_flow": "hard-sphere freezing point nu_f = 0.49 (Hoover & Ree 1968; Torquato 1995)",
@@ -213,6 +244,11 @@ class Validity:
         return list(self.block["warnings"])
 
     @property
+    def notes(self) -> list[str]:
+        """The geometry notes (``block["geometry_notes"]``)."""
+        return list(self.block.get("geometry_notes", []))
+
+    @property
     def violated(self) -> list[str]:
         return list(self.block["violated"])
 
@@ -264,8 +300,8 @@ def _entry(name, mask, fields, rf, zf, *, quantity, bound, worst, applies=True, 
             where["z_over_d"] = [float(zf[iz.min()]), float(zf[iz.max() + 1])]
         intervals = _intervals(cols, rf)
     frac = float(vol[mask].sum() / vol.sum()) if violated else 0.0
-    return dict(violated=violated, applies=bool(applies), fraction=frac, where=where,
-                r_intervals=intervals, quantity=quantity, bound=bound,
+    return dict(violated=violated, scope=_SCOPES[name], applies=bool(applies), fraction=frac,
+                where=where, r_intervals=intervals, quantity=quantity, bound=bound,
                 worst=None if worst is None else float(worst), detail=detail,
                 source=_SOURCES[name])
 
@@ -365,23 +401,25 @@ def assess(fields: CellFields, settings: CellSettings) -> Validity:
             boxes.append(box)
     violated = applies and n_bad > 0
     crit["small_slip_wall"] = dict(
-        violated=violated, applies=applies,
+        violated=violated, scope="wall", applies=applies,
         fraction=(n_bad / n_all) if violated else 0.0,
         where={"walls": boxes} if violated else None,
         r_intervals=[], quantity="|slip|/sqrt(T) at a bumpy wall",
         bound=s.small_slip_xi_max, worst=worst_xi if s.walls else None,
         detail="fraction of the bumpy-wall area", source=_SOURCES["small_slip_wall"])
 
-    # gap / mean radius (global)
+    # gap / mean radius: a property of the geometry (a note, never violated)
     m = np.full(nu.shape, s.gap_over_radius > GAP_OVER_RADIUS_MAX)
-    crit["gap_over_radius"] = _entry(
-        "gap_over_radius", m, fields, rf, zf, quantity="gap / mean radius",
-        bound=GAP_OVER_RADIUS_MAX, worst=s.gap_over_radius)
+    e = _entry("gap_over_radius", m, fields, rf, zf, quantity="gap / mean radius",
+               bound=GAP_OVER_RADIUS_MAX, worst=s.gap_over_radius)
+    e["exceeded"], e["violated"] = e["violated"], False
+    crit["gap_over_radius"] = e
 
     violated = [k for k in CRITERIA if crit[k]["violated"]]
     warnings = [_warning(k, crit[k], s) for k in violated]
-    block = dict(valid=not violated, violated=violated, warnings=warnings, criteria=crit,
-                 packing_limit=float(s.packing), g0=s.g0)
+    notes = [_note(k, crit[k]) for k in GEOMETRY_CRITERIA if crit[k]["exceeded"]]
+    block = dict(valid=not violated, violated=violated, warnings=warnings,
+                 geometry_notes=notes, criteria=crit, packing_limit=float(s.packing), g0=s.g0)
     return Validity(block=block, masks={k: np.asarray(v, bool) for k, v in masks.items()})
 
 
@@ -396,7 +434,8 @@ def _warning(name, e, s) -> str:
                 if s.g0 == "carnahan_starling" else "")
         return (f"packing: nu reaches {e['worst']:.3f}, at or beyond the packing limit "
                 f"{e['bound']:g} of g0 = {s.g0}, in {pct}{where}: jammed, no collisional "
-                f"state{hint}")
+                f"state, not a prediction{hint}; gasgrain solve refuses such a state unless "
+                "--allow-packing")
     if name == "rdiss_fit_range":
         return (f"R_diss outside Sangani et al.'s fit (nu > {e['bound']:g} or k1 < 0) in "
                 f"{pct}{where}; {e['detail']}")
@@ -410,10 +449,42 @@ def _warning(name, e, s) -> str:
         return (f"slip/sqrt(T) reaches {e['worst']:.2f} > {e['bound']:g} on "
                 f"{100 * e['fraction']:.3g} % of the bumpy-wall area ({walls}) with the "
                 f"small-slip wall model: turn effects.large_slip on")
-    if name == "gap_over_radius":
-        return (f"gap/mean radius = {e['worst']:.3g} > 1/15: secondary flows are not "
-                f"negligible (P1); the whole cell is affected")
     raise KeyError(name)
+
+
+def _gap_note(ratio: float) -> str:
+    return (f"gap/mean radius = {ratio:.3g} > 1/15: P1 neglects the secondary flows of the "
+            "annulus only below 1/15, so they are not negligible here (a property of the "
+            "geometry, true of every solution in this cell)")
+
+
+def _note(name, e) -> str:
+    if name == "gap_over_radius":
+        return _gap_note(e["worst"])
+    raise KeyError(name)
+
+
+def geometry_notes(scene) -> list[str]:
+    """The geometry notes of a :class:`gasgrain.scenes.spec.Scene` without solving it: the
+    lines ``block["geometry_notes"]`` of any of its solutions holds."""
+    ratio = float(scene.gap_over_radius)
+    return [_gap_note(ratio)] if ratio > GAP_OVER_RADIUS_MAX else []
+
+
+def log_validity(validity, logger=None, context: str = "") -> int:
+    """Log a block's warnings at WARNING and its geometry notes at INFO on ``logger``
+    (default ``logging.getLogger("gasgrain")``), each prefixed by ``context: `` when given.
+    ``validity``: a :class:`Validity` or its block. Returns the number of warnings logged."""
+    import logging
+
+    log = logger or logging.getLogger("gasgrain")
+    block = _block(validity)
+    prefix = f"{context}: " if context else ""
+    for line in block.get("geometry_notes", []):
+        log.info("%s%s", prefix, line)
+    for line in block["warnings"]:
+        log.warning("%s%s", prefix, line)
+    return len(block["warnings"])
 
 
 # --------------------------------------------------------------------------- scene adapters
@@ -524,18 +595,34 @@ def shade_profile(ax, validity, names: Sequence[str] | None = None, *, alpha: fl
     return names
 
 
-_HATCHES = {"packing": "xxx", "dense_flow": "///", "rdiss_fit_range": "\\\\\\",
-            "local_stokes": "..."}
+#: Line styles of the criteria's outlines on (r, z) maps (the colours are ``_COLOURS``).
+_STYLES = {"packing": "-", "dense_flow": "--", "rdiss_fit_range": ":", "local_stokes": "-."}
+
+
+def _outline(mask, rf, zf):
+    """Segments of the boundary of the True cells of ``mask`` (nr, nz) on faces rf, zf."""
+    m = np.pad(np.asarray(mask, bool), 1)
+    segs = []
+    di = m[1:, 1:-1] != m[:-1, 1:-1]  # (nr+1, nz): an edge at r face i between z faces j, j+1
+    for i, j in zip(*np.nonzero(di)):
+        segs.append([(rf[i], zf[j]), (rf[i], zf[j + 1])])
+    dj = m[1:-1, 1:] != m[1:-1, :-1]  # (nr, nz+1)
+    for i, j in zip(*np.nonzero(dj)):
+        segs.append([(rf[i], zf[j]), (rf[i + 1], zf[j])])
+    return segs
 
 
 def shade_field(ax, r, z, validity: Validity, names: Sequence[str] | None = None, *,
-                lw: float = 0.0) -> list[str]:
-    """Hatch on an (r, z) map the cells where local criteria are violated, one hatch and
-    colour per criterion (``packing`` xxx red, ``dense_flow`` /// orange, ``rdiss_fit_range``
-    \\\\\\ purple, ``local_stokes`` ... olive). ``r``, ``z``: the cell centres of the map
-    (1D; faces midway). Returns the names drawn."""
-    from matplotlib.collections import PatchCollection
-    from matplotlib.patches import Patch, Rectangle
+                lw: float = 1.4, legend: bool = True) -> list[str]:
+    """Outline on an (r, z) map the cells where local criteria are violated: one outline per
+    criterion in its colour and line style (``packing`` solid red, ``dense_flow`` dashed
+    orange, ``rdiss_fit_range`` dotted purple, ``local_stokes`` dash-dot olive), and a sparse
+    hatch over the cells at packing; the map stays visible inside the outlines. ``r``,
+    ``z``: the cell centres of the map (1D; faces midway). ``legend``: add a legend of the
+    outlines. Returns the names drawn."""
+    from matplotlib.collections import LineCollection, PatchCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Rectangle
 
     rf, zf = _faces(np.ravel(r), None), _faces(np.ravel(z), None)
     drawn = []
@@ -545,13 +632,58 @@ def shade_field(ax, r, z, validity: Validity, names: Sequence[str] | None = None
             continue
         if m.shape != (rf.size - 1, zf.size - 1):
             continue  # not the grid of this map
-        cells = [Rectangle((rf[i], zf[j]), rf[i + 1] - rf[i], zf[j + 1] - zf[j])
-                 for i, j in zip(*np.nonzero(m))]
-        ax.add_collection(PatchCollection(cells, facecolor="none", edgecolor=_COLOURS[n],
-                                          hatch=_HATCHES[n], lw=lw))
+        if n == "packing":
+            cells = [Rectangle((rf[i], zf[j]), rf[i + 1] - rf[i], zf[j + 1] - zf[j])
+                     for i, j in zip(*np.nonzero(m))]
+            ax.add_collection(PatchCollection(cells, facecolor="none", edgecolor="white",
+                                              hatch="/", lw=0.0, alpha=0.6))
+        ax.add_collection(LineCollection(_outline(m, rf, zf), colors=_COLOURS[n],
+                                         linestyles=_STYLES[n], linewidths=lw))
         drawn.append(n)
-    if drawn:
-        ax.legend(handles=[Patch(facecolor="none", edgecolor=_COLOURS[n], hatch=_HATCHES[n],
-                                 label=n.replace("_", " ")) for n in drawn],
-                  loc="lower left", fontsize="xx-small", framealpha=0.7)
+    if drawn and legend:
+        ax.legend(handles=[Line2D([], [], color=_COLOURS[n], ls=_STYLES[n], lw=lw,
+                                  label=LABELS[n]) for n in drawn],
+                  loc="lower left", fontsize="xx-small", framealpha=0.8)
     return drawn
+
+
+def draw_strips(ax, validity, r_range: Sequence[float], *, walls: Sequence[float] = ()) -> list[str]:
+    """Draw the validity block on its own axis ``ax`` (sharing x = r/d with the profile
+    panels): one thin row per violated criterion, a bar over each r interval where it is
+    violated (a global criterion over the whole cell, the wall criterion at the walls
+    ``walls``), and one grey row per geometry note. Rows never overlap, so no colours mix,
+    and the data panels stay clean. With nothing violated the axis says so. Returns the
+    names drawn (criteria, then geometry notes)."""
+    block = _block(validity)
+    crit = block["criteria"]
+    lo, hi = float(r_range[0]), float(r_range[1])
+    rows = []  # (name, [(x0, width)], colour, hatch)
+    for n in block["violated"]:
+        e = crit[n]
+        if e.get("scope", _SCOPES.get(n)) == "cell" or e.get("r_intervals"):
+            spans = [(a, b - a) for a, b in e["r_intervals"]]
+        elif n == "small_slip_wall":
+            w = 0.02 * (hi - lo)
+            spans = [(min(max(b["r_over_d"][0] - w / 2, lo), hi - w), w)
+                     for b in (e.get("where") or {}).get("walls", [])]
+        else:
+            spans = [(lo, hi - lo)]
+        rows.append((n, spans, _COLOURS.get(n, "tab:brown"), None))
+    for n in GEOMETRY_CRITERIA:
+        if crit.get(n, {}).get("exceeded"):
+            rows.append((n, [(lo, hi - lo)], "0.75", "//"))
+    for k, (n, spans, colour, hatch) in enumerate(rows):
+        ax.broken_barh(spans, (k - 0.35, 0.7), facecolors=colour, edgecolor="0.3" if hatch
+                       else colour, hatch=hatch, lw=0.5)
+    ax.set_ylim(len(rows) - 0.5 if rows else 0.5, -0.5)
+    ax.set_yticks(range(len(rows)))
+    ax.set_yticklabels([("geometry note: " if n in GEOMETRY_CRITERIA else "") + LABELS[n]
+                        for n, *_ in rows], fontsize="x-small")
+    ax.tick_params(axis="y", length=0)
+    ax.set_xlim(lo, hi)
+    if not rows:
+        ax.set_yticks([])
+        ax.text(0.5, 0.5, "validity: no criterion violated", transform=ax.transAxes,
+                ha="center", va="center", fontsize="small")
+    ax.set_title("outside the theory (validity criteria)", fontsize="x-small", loc="left")
+    return [n for n, *_ in rows]

@@ -500,10 +500,18 @@ def _failure(model, params, sol, fn, cont) -> dict:
     return failure_report(model, params, sol, fn, _state(model, params, sol.Y, sol.z), cont)
 
 
-def solve_scene(scene, progress: bool = False) -> CouetteResult:
+def solve_scene(scene, progress: bool = False, log_validity: bool = False) -> CouetteResult:
     """Solve a Couette scene (1D, or 2D with ``geometry.dimensions = 2``); see
     :class:`CouetteResult` and the README for outputs (2D adds ``.fields`` for
-    ``fields.npz``). ``progress`` is accepted for interface compatibility."""
+    ``fields.npz``). ``progress`` is accepted for interface compatibility.
+
+    The validity block of a converged solution is ``result.validity`` (its ``block`` is
+    ``summary["validity"]``; ``summary["warnings"]`` one line per violated criterion,
+    ``summary["geometry_notes"]`` the notes on the geometry). With ``log_validity=True``
+    the warnings go to ``logging.getLogger("gasgrain")`` at WARNING and the notes at INFO
+    (:func:`gasgrain.scenes.validity.log_validity`), each prefixed with the scene name;
+    off by default, so a caller that reports the block itself (the CLI) prints nothing
+    twice."""
     require_float64()
     if scene.numerics.precision != "float64":
         raise NotImplementedError(
@@ -556,6 +564,7 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
     fn = _residual(model)
     if not converged:
         summary["warnings"] = []
+        summary["geometry_notes"] = []
         summary["validity"] = None
         return CouetteResult(converged=False, profile={}, summary=summary,
                              failure=_failure(model, params, sol, fn, cont))
@@ -564,6 +573,11 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
     validity = _validity(scene, model, wall, prof, fields, post["r_diss"])
     summary["validity"] = validity.block
     summary["warnings"] = validity.warnings
+    summary["geometry_notes"] = validity.notes
+    if log_validity:
+        from ..validity import log_validity as _log
+
+        _log(validity, context=getattr(scene, "name", ""))
     summary["balances"] = post["balances"]
     if model.nz:
         v = wall["v"]  # (2, nz)
@@ -582,12 +596,14 @@ def solve_scene(scene, progress: bool = False) -> CouetteResult:
                          Y=sol.Y, z=sol.z, validity=validity)
 
 
-def continuation(scene, key: str, values, progress: bool = True):
+def continuation(scene, key: str, values, progress: bool = True, log_validity: bool = False):
     """Solve ``scene`` for each value of the dotted ``key`` (e.g. ``"flow.stokes"``, the
     Fig. 2 study), warm-starting each Newton solve from the previous converged state (a cold
     start, then St continuation, when a warm start fails). Returns a list of
-    :class:`CouetteResult` (``.profile``; 2D also ``.fields``); a key that changes the model
-    structure (grid, effects) recompiles."""
+    :class:`CouetteResult` (``.profile``; 2D also ``.fields``; ``.validity`` and
+    ``summary["validity"]`` the block of each converged point); a key that changes the model
+    structure (grid, effects) recompiles. ``log_validity``: log each point's warnings as
+    :func:`solve_scene` does, prefixed with ``key=value``."""
     from ..spec import apply_overrides
 
     results, Y, z = [], None, None
@@ -608,6 +624,10 @@ def continuation(scene, key: str, values, progress: bool = True):
             post = _post(model, params, sol.Y, sol.z)
             prof, fields = post["profile"], post["fields"]
             validity = _validity(sc, model, post["wall"], prof, fields, post["r_diss"])
+            if log_validity:
+                from ..validity import log_validity as _log
+
+                _log(validity, context=f"{key}={v}")
         summary = dict(value=v, newton_iterations=int(sol.steps),
                        validity=None if validity is None else validity.block)
         if model.nz:
@@ -617,23 +637,11 @@ def continuation(scene, key: str, values, progress: bool = True):
     return results
 
 
-def plot_fields(result: CouetteResult, path) -> None:
-    """Save maps of sqrt(T)/dU, nu and u_s/dU over (r/d, z/d) of a converged 2D result
-    (the ``fields.png`` of ``gasgrain solve``)."""
-    import matplotlib
+def plot_fields(result: CouetteResult, path, scene=None) -> None:
+    """Save the field maps of a converged 2D result: the ``fields.png`` of ``gasgrain
+    solve`` (:func:`gasgrain.cli.plots.plot_fields`, with the result's validity outlines;
+    ``scene``, optional, gives the coordinate labels of a planar cell)."""
+    from ...cli.plots import plot_fields as _plot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    f = result.fields
-    r, z = f["r_over_d"], f["z_over_d"]
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharey=True)
-    for ax, (key, label) in zip(axes, (("sqrtT_over_dU", r"$\sqrt{T}/\Delta U$"),
-                                       ("nu", r"$\nu$"), ("us_over_dU", r"$u_s/\Delta U$"))):
-        im = ax.pcolormesh(r, z, np.asarray(f[key]).T, shading="nearest", cmap="viridis")
-        fig.colorbar(im, ax=ax, label=label)
-        ax.set_xlabel("r/d")
-    axes[0].set_ylabel("z/d")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    planar = scene is not None and scene.geometry.kind == "planar"
+    _plot(result.fields, path, validity=result.validity, planar=planar)
