@@ -74,6 +74,12 @@ def _run(capsys, *argv):
     return rc, out, err
 
 
+def _read_profile(path):
+    """Header and rows of profile.csv, skipping its ``#`` comment lines."""
+    lines = [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
+    return lines[0].split(","), np.loadtxt(lines[1:], delimiter=",", ndmin=2)
+
+
 def _leftovers(root):
     return sorted(p.name for p in root.rglob("*"))
 
@@ -88,7 +94,7 @@ def test_scenes_lists_builtins_one_line_each(capsys):
     names = builtin_scenes()
     assert len(lines) == len(names)
     for line, (name, description) in zip(lines, names.items()):
-        assert line.startswith(name) and line.endswith(description)
+        assert line.startswith(name) and description in line
     assert "microgravity-cell-1d" in names and "planar-couette" in names
 
 
@@ -114,10 +120,8 @@ def test_solve_writes_profile_summary_plot(tmp_path, capsys, fake):
     assert sorted(p.name for p in out.iterdir()) == ["profile.csv", "profile.png",
                                                      "summary.json"]
     expected = _fake_result(scene).profile
-    with open(out / "profile.csv") as fh:
-        header = fh.readline().strip().split(",")
+    header, data = _read_profile(out / "profile.csv")
     assert header == ["r_over_d", "nu", "T_over_dU2", "sqrtT_over_dU", "us_over_dU"]
-    data = np.loadtxt(out / "profile.csv", delimiter=",", skiprows=1)
     for j, name in enumerate(header):
         np.testing.assert_allclose(data[:, j], expected[name], rtol=1e-9, atol=1e-12)
     summary = json.loads((out / "summary.json").read_text())
@@ -133,7 +137,7 @@ def test_solve_gas_momentum_adds_ug_column(tmp_path, capsys, fake):
     out = tmp_path / "gas"
     rc, _, _ = _run(capsys, "solve", "microgravity-cell-gas", "--out", str(out))
     assert rc == 0
-    header = (out / "profile.csv").read_text().splitlines()[0].split(",")
+    header, _ = _read_profile(out / "profile.csv")
     assert header[-1] == "ug_over_dU" and len(header) == 6
 
 
@@ -255,7 +259,7 @@ def test_real_solver_end_to_end(tmp_path, capsys):
     names = sorted(p.name for p in out.iterdir())
     if rc == 0:
         assert names == ["profile.csv", "profile.png", "summary.json"]
-        data = np.loadtxt(out / "profile.csv", delimiter=",", skiprows=1)
+        _, data = _read_profile(out / "profile.csv")
         assert data.shape[0] == 16 and np.all(np.isfinite(data))
         summary = json.loads((out / "summary.json").read_text())
         assert summary["converged"] is True and "balances" in summary

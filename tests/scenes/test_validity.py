@@ -159,14 +159,17 @@ def test_small_slip_wall_only_with_the_linearised_walls():
     assert e["where"]["walls"][0]["z_over_d"] == pytest.approx([ZC[ZC > 7].min(), ZC.max()])
 
 
-def test_gap_over_radius_is_global():
+def test_gap_over_radius_is_a_geometry_note():
     v = assess(fields_1d(0.3), clean(gap_over_radius=9.0 / 109.5))
     e = v.block["criteria"]["gap_over_radius"]
-    assert e["violated"] and e["fraction"] == 1.0 and v.violated == ["gap_over_radius"]
-    assert "0.0822" in v.warnings[0]
-    assert not assess(fields_1d(0.3), clean(gap_over_radius=1 / 16)).block["criteria"][
-        "gap_over_radius"]["violated"]
-    assert not assess(fields_1d(0.3), clean(gap_over_radius=0.0)).violated  # planar
+    assert e["exceeded"] and e["fraction"] == 1.0 and e["scope"] == "geometry"
+    assert not e["violated"] and v.violated == [] and v.valid and v.warnings == []
+    assert len(v.notes) == 1 and "0.0822" in v.notes[0]
+    assert v.block["geometry_notes"] == v.notes
+    below = assess(fields_1d(0.3), clean(gap_over_radius=1 / 16))
+    assert not below.block["criteria"]["gap_over_radius"]["exceeded"] and below.notes == []
+    planar = assess(fields_1d(0.3), clean(gap_over_radius=0.0))
+    assert not planar.violated and planar.notes == []
 
 
 def test_one_warning_per_violated_criterion():
@@ -174,8 +177,8 @@ def test_one_warning_per_violated_criterion():
     T = np.where(nu > 0.5, 1e-6, 0.01)
     v = assess(fields_1d(nu, T), clean(g0="carnahan_starling", gap_over_radius=0.082))
     assert len(v.warnings) == len(v.violated) == len(set(v.violated))
-    assert set(v.violated) == {"dense_flow", "packing", "rdiss_fit_range", "local_stokes",
-                               "gap_over_radius"}
+    assert set(v.violated) == {"dense_flow", "packing", "rdiss_fit_range", "local_stokes"}
+    assert len(v.notes) == 1  # gap/radius: a note, not a warning
 
 
 def test_bad_shapes_raise():
@@ -211,7 +214,7 @@ def test_shading_draws_the_block():
     ax.pcolormesh(RC, ZC, v2.masks["dense_flow"].T.astype(float), shading="nearest")
     n0 = len(ax.collections)
     assert shade_field(ax, RC, ZC, v2) == ["dense_flow", "rdiss_fit_range"]
-    assert len(ax.collections) == n0 + 2
+    assert len(ax.collections) == n0 + 2  # one outline per criterion (hatch: packing only)
     plt.close(fig)
 
 
@@ -237,7 +240,8 @@ def test_assess_scene_reads_the_scene():
     assert e["violated"] and e["fraction"] == pytest.approx(
         grid.volumes[outer].sum() / grid.volumes.sum())
     assert e["where"]["r_over_d"][1] == pytest.approx(114.0)
-    assert "gap_over_radius" in v.violated  # P1's Fig. 2 cell: 9 / 109.5 > 1/15
+    assert "gap_over_radius" not in v.violated  # P1's Fig. 2 cell: 9 / 109.5 > 1/15, a note
+    assert v.block["criteria"]["gap_over_radius"]["exceeded"] and len(v.notes) == 1
     # R_diss detail: the CS R_diss at 0.81 against its value at 0.45
     assert " x its value at nu = 0.45" in v.block["criteria"]["rdiss_fit_range"]["detail"]
     # tau_s = St W: sqrt(T) = 0.1 gives 50 * 9 * 0.1 = 45 > 10

@@ -52,8 +52,9 @@ def test_dense_cs_cell_reports_the_packing_violation(dense):
     assert e["fraction"] == pytest.approx(_volume_fraction(sc, nu >= 0.64 * 0.99), rel=1e-12)
     assert e["where"]["r_over_d"][1] == pytest.approx(114.0)  # the outer bumps
     assert dense.validity.packing_reached()
-    for name in ("dense_flow", "rdiss_fit_range", "gap_over_radius"):
+    for name in ("dense_flow", "rdiss_fit_range"):
         assert v["criteria"][name]["violated"], name
+    assert v["criteria"]["gap_over_radius"]["exceeded"] and len(v["geometry_notes"]) == 1
     assert dense.summary["warnings"] == v["warnings"]
     assert len(v["warnings"]) == len(v["violated"])
     json.dumps(v)
@@ -83,7 +84,8 @@ def test_dilute_cell_reports_no_packing(dense):
     for name in ("packing", "dense_flow", "rdiss_fit_range", "local_stokes", "cell_stokes",
                  "small_slip_wall"):
         assert not v["criteria"][name]["violated"], name
-    assert v["violated"] == ["gap_over_radius"]  # P1's cell itself: 9 / 109.5 > 1/15
+    assert v["violated"] == [] and v["valid"]  # P1's cell's 9 / 109.5 > 1/15 is a note
+    assert v["criteria"]["gap_over_radius"]["exceeded"] and len(v["geometry_notes"]) == 1
 
 
 def test_cli_exits_3_at_the_packing_limit(dense, tmp_path, capsys):
