@@ -14,9 +14,43 @@ bounds; no JAX, no model. The Couette scenes (1D and 2D) call :func:`diagnose` t
 - the **physical reading** (``jammed``: nu close to random close packing with T collapsing,
   where kinetic theory has no steady collisional state) is offered only when the judged iterate
   is finite, inside the domain, and the solver did not overflow on the way;
-- the **suggestions** fit the mode: more steps only when the residual was still falling
-  geometrically; otherwise continuation from a converged neighbour (warm start), a finer grid,
-  or the physical change that removes the cause.
+- the **suggestions** of :func:`diagnose` are the ones it can make concrete from the record
+  alone: ``--set numerics.max_steps=N`` (N from the geometric rate of the residual's tail),
+  only when the residual was still falling geometrically. What the record shows but cannot
+  fix (a jam, an overflow, a stall) is a note.
+
+Advice that works
+-----------------
+:class:`Advice` is one suggestion as the command line carries it out: ``--set`` items and
+options (``--allow-packing``, ``--start-from DIR``), and, for a warm start, the run that makes
+the neighbour first. :func:`search_advice` builds the advice of one failed or jammed solve by
+trying each candidate with a caller's ``trial`` function (a solve of the scene with the
+``--set`` items added; :func:`gasgrain.scenes.couette.advice.advise` supplies it) and keeps
+only those that converge to a state below the packing limit (``--allow-packing`` and
+``--set numerics.max_steps=N`` excepted: the one writes the solution by definition, the
+other is kept from the record when the caller does not let it compile a new solver). The
+kinds (:data:`ADVICE_KINDS`) and the failures that produce them:
+
+- ``raise_stokes`` (a jammed solution; a turning point of the Stokes continuation):
+  ``--set flow.stokes=X``, the first value of a ladder above the case's St (or above the last
+  St the continuation reached) that converges below packing;
+- ``lower_nu_mean`` (a jammed solution): ``--set flow.nu_mean=X``, the first of a ladder
+  below the case's nu_mean that converges below packing;
+- ``g0_torquato`` (a jammed solution with Carnahan-Starling's g0, which stays finite at
+  packing): ``--set material.g0=torquato``, when that converges below packing;
+- ``gas_momentum`` (a turning point without gas momentum): ``--set
+  effects.gas_momentum=true``, when that converges below packing;
+- ``max_steps`` (the step budget ran out while the residual fell geometrically);
+- ``start_from`` (no converged solve and no turning point: a cold start that fails in a
+  scene whose parameters differ from a base scene that converges): solve the base scene
+  (or the point halfway to it) first, then ``--start-from`` its folder;
+- ``allow_packing`` (a jammed solution): ``--allow-packing``.
+
+Suggestions that did not survive a test of this kind are not made: "make the walls less
+dissipative" (the dense cell's nu stays 0.638 with elastic, frictionless bumps), "refine
+geometry.cells" (neither the turning point of the dilute cell nor the failing dry cell at
+e = 0.6 moves with 2x the cells) and a bare "continue from a converged neighbour" (now
+``start_from``, with the neighbour named).
 
 Every number in the report is finite (the README's rule for files): the residual history
 keeps its finite entries and the position of the first non-finite one.
@@ -30,7 +64,8 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["Diagnosis", "diagnose", "MODES", "history_trend", "blowup_step"]
+__all__ = ["Diagnosis", "diagnose", "MODES", "history_trend", "blowup_step", "Advice",
+           "ADVICE_KINDS", "AdviceCase", "Trial", "search_advice", "steps_needed"]
 
 #: Outcome codes of the Newton solvers -> failure mode (the text of ``RESULTS``, or its name).
 MODES = {
@@ -210,26 +245,240 @@ def diagnose(
     s: list[str] = []
     if jammed:
         loc = f" near r/d = {where:.4g}" if where is not None else ""
-        s.append(f"the cell jams{loc} (nu -> {float(np.max(nu)):.3f}, packing {packing:g}): "
-                 "kinetic theory has no steady collisional state there; raise flow.stokes, "
-                 "lower flow.nu_mean or make the walls less dissipative")
+        notes.insert(0, f"the cell jams{loc} (nu -> {float(np.max(nu)):.3f}, packing "
+                        f"{packing:g}): kinetic theory has no steady collisional state there")
     if mode == "step_budget" and trend == "converging":
-        s.append(f"raise numerics.max_steps (the residual was still falling geometrically; "
-                 f"{max_steps} was not enough)")
-    if mode in ("nonfinite", "line_search", "bounds") or (mode == "step_budget"
-                                                          and trend != "converging"):
-        s.append("continue from a converged neighbour: solve a nearby scene first (larger "
-                 "flow.stokes, nu_mean nearer 0.3) and step toward this one")
-        s.append("refine geometry.cells or cluster cells at the walls (geometry.stretch = 0.5)")
+        n = steps_needed(hist, tol, max_steps)
+        s.append(f"--set numerics.max_steps={n}: the residual was still falling "
+                 f"geometrically; {max_steps} steps were not enough")
     if mode == "nonfinite":
-        s.append("the overflow came from the solve, not from the state it reached: no "
-                 "physical conclusion is drawn from the last iterate")
+        notes.append("the overflow came from the solve, not from the state it reached: no "
+                     "physical conclusion is drawn from the last iterate")
     if mode == "step_budget" and trend == "stalled" and not jammed:
-        s.append("Newton stagnates: there may be no steady state near this scene (check the "
-                 "fluctuation-energy balance: production must be able to match dissipation)")
+        notes.append("Newton stagnates: there may be no steady state near this scene (the "
+                     "fluctuation-energy balance: production must be able to match "
+                     "dissipation)")
     if mode == "converged":
         s = []
     return Diagnosis(mode=mode, message=message, suggestions=s, trend=trend, steps=int(steps),
                      max_steps=int(max_steps), residual_history=hist,
                      first_nonfinite_step=first_bad, blowup_step=blown, jammed=jammed, jam_location=where,
                      notes=notes)
+
+
+def steps_needed(history: Sequence[float], tol: float | None, max_steps: int) -> int:
+    """A Newton budget for a rerun of a solve that ran out of steps while converging: the
+    steps it took, twice the steps its last rate (the geometric mean over the last four)
+    still needs to reach ``tol``, and 10 more, rounded up to a multiple of 10 (at least twice
+    ``max_steps``)."""
+    h = [float(x) for x in history if math.isfinite(float(x)) and float(x) > 0]
+    tol = float(tol) if tol else 1e-10
+    need = max_steps
+    if len(h) >= 2 and h[-1] > tol:
+        tail = h[-5:]
+        rate = (tail[-1] / tail[0]) ** (1.0 / (len(tail) - 1))
+        if 0 < rate < 1:
+            need = max_steps + 2 * math.ceil(math.log(h[-1] / tol) / math.log(1 / rate)) + 10
+    return int(10 * math.ceil(max(need, 2 * max_steps) / 10))
+
+
+#: Advice kinds -> the failures that produce them (module docstring).
+ADVICE_KINDS = {
+    "raise_stokes": "a jammed solution, or a turning point of the Stokes continuation",
+    "lower_nu_mean": "a jammed solution",
+    "g0_torquato": "a jammed solution with the Carnahan-Starling g0",
+    "gas_momentum": "a turning point of the Stokes continuation without gas momentum",
+    "max_steps": "the step budget ran out while the residual fell geometrically",
+    "start_from": "a failed cold start in a scene whose base scene converges",
+    "allow_packing": "a jammed solution",
+}
+
+#: Factors of St tried above the case's (a jammed solution) ...
+STOKES_LADDER = (1.25, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0)
+#: ... above the last St the continuation reached (a turning point) ...
+FOLD_STOKES_LADDER = (1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 10.0)
+#: ... and of nu_mean below the case's (a jammed solution).
+NU_MEAN_LADDER = (0.9, 0.8, 0.7, 0.5)
+
+
+@dataclass(frozen=True)
+class Advice:
+    """One suggestion as the command line carries it out.
+
+    ``set``: ``--set`` items; ``options``: other options (``--allow-packing``,
+    ``--start-from DIR``); ``first``: for ``start_from``, the ``--set`` items of the run that
+    makes the neighbour (written to ``DIR``) before this one; ``why``: what the check found;
+    ``checked``: whether a solve with it was tried (:func:`search_advice`)."""
+
+    kind: str
+    why: str
+    set: tuple[str, ...] = ()
+    options: tuple[str, ...] = ()
+    first: tuple[str, ...] | None = None
+    checked: bool = True
+
+    def args(self) -> list[str]:
+        """The arguments to add to the failed command line."""
+        return [a for item in self.set for a in ("--set", item)] + list(self.options)
+
+    def first_args(self) -> list[str] | None:
+        """The arguments to add to the failed command line for the neighbour's run (its
+        ``--set`` items and ``--out DIR``), or None."""
+        if self.first is None:
+            return None
+        out = self.options[self.options.index("--start-from") + 1]
+        return [a for item in self.first for a in ("--set", item)] + ["--out", out]
+
+    @property
+    def text(self) -> str:
+        cmd = " ".join(self.args())
+        if self.first is not None:
+            return (f"solve with {' '.join(self.first_args())} first (it converges), then "
+                    f"rerun with {cmd}: {self.why}")
+        return f"{cmd}: {self.why}"
+
+    def to_dict(self) -> dict:
+        return dict(kind=self.kind, text=self.text, args=self.args(),
+                    first_args=self.first_args(), checked=self.checked)
+
+
+@dataclass(frozen=True)
+class Trial:
+    """What a caller's trial solve found: converged, at the packing limit, the largest nu,
+    the Newton steps, and an opaque ``state`` a later trial may start from."""
+
+    ok: bool
+    packing: bool = False
+    nu_max: float | None = None
+    steps: int | None = None
+    state: object = None
+
+
+@dataclass(frozen=True)
+class AdviceCase:
+    """The facts :func:`search_advice` needs about one failed or jammed solve.
+
+    ``mode``: ``"packing"`` (converged, jammed) or a :class:`Diagnosis` mode; ``fold_stokes``:
+    the last St the Stokes continuation reached when a step of a few per cent from it failed
+    (a turning point), else None; ``suggestions``: :func:`diagnose`'s (``max_steps``);
+    ``neighbours``: ``--set`` item lists that take the scene toward a base scene that may
+    converge (the base first), for ``start_from``; ``start_dir``: the folder the neighbour's
+    run writes; ``structural``: whether trials may change what the solver is compiled for
+    (g0, effects, numerics.max_steps); ``max_trials``: the most trial solves."""
+
+    mode: str
+    stokes: float
+    nu_mean: float
+    g0: str
+    dry: bool
+    gas_momentum: bool
+    packing_limit: float
+    fold_stokes: float | None = None
+    suggestions: tuple[str, ...] = ()
+    neighbours: tuple[tuple[str, ...], ...] = ()
+    start_dir: str = "start"
+    structural: bool = True
+    max_trials: int = 16
+
+
+def _round_sig(x: float, digits: int, up: bool) -> float:
+    """``x`` rounded up (or down) to ``digits`` significant digits."""
+    if x == 0 or not math.isfinite(x):
+        return x
+    scale = 10 ** (math.floor(math.log10(abs(x))) - digits + 1)
+    q = x / scale
+    q = math.ceil(q - 1e-9) if up else math.floor(q + 1e-9)
+    return float(f"{q * scale:.{digits}g}")
+
+
+def search_advice(case: AdviceCase, trial) -> list[Advice]:
+    """The advice of one failed or jammed solve, each kind tried before it is given.
+
+    ``trial(items, start)`` solves the failed scene with the ``--set`` ``items`` added,
+    cold (``start`` None, as the command line does) or from the ``state`` of an earlier
+    :class:`Trial` (``--start-from``), and returns a :class:`Trial`. At most
+    ``case.max_trials`` trials run; kinds whose trials do not fit are not given.
+    """
+    budget = [case.max_trials]
+
+    def run(items, start=None):
+        if budget[0] <= 0:
+            return None
+        budget[0] -= 1
+        return trial(list(items), start)
+
+    def good(t):
+        return t is not None and t.ok and not t.packing
+
+    bound = (1 - 1e-2) * case.packing_limit
+    below = "converges below the packing limit"
+
+    def found(t):
+        return f"{below} (nu_max {t.nu_max:.3f} < {bound:.3g})" if t.nu_max is not None \
+            else below
+
+    advice: list[Advice] = []
+    jam = case.mode == "packing"
+    fold = case.fold_stokes is not None
+    if (jam or fold) and not case.dry and math.isfinite(case.stokes):
+        base, ladder = (case.fold_stokes, FOLD_STOKES_LADDER) if fold else (case.stokes,
+                                                                            STOKES_LADDER)
+        for f in ladder:
+            st = _round_sig(base * f, 2, up=True)
+            t = run([f"flow.stokes={st:g}"])
+            if good(t):
+                why = (f"the Stokes continuation turns back below St ~ {case.fold_stokes:.3g}"
+                       f" (no steady state on its branch below); St = {st:g} {found(t)}"
+                       if fold else f"St = {st:g} {found(t)}")
+                advice.append(Advice("raise_stokes", why, (f"flow.stokes={st:g}",)))
+                break
+    if jam:
+        for f in NU_MEAN_LADDER:
+            nm = _round_sig(case.nu_mean * f, 2, up=False)
+            t = run([f"flow.nu_mean={nm:g}"])
+            if good(t):
+                advice.append(Advice("lower_nu_mean", f"nu_mean = {nm:g} {found(t)}",
+                                     (f"flow.nu_mean={nm:g}",)))
+                break
+        if case.structural and case.g0 == "carnahan_starling":
+            t = run(["material.g0=torquato"])
+            if good(t):
+                advice.append(Advice("g0_torquato", "Torquato's g0 diverges at random close "
+                                     f"packing; with it the cell {found(t)}",
+                                     ("material.g0=torquato",)))
+    if fold and case.structural and not case.gas_momentum and not case.dry:
+        t = run(["effects.gas_momentum=true"])
+        if good(t):
+            advice.append(Advice("gas_momentum", "with the gas momentum equation the gas "
+                                 f"carries part of the shear; the cell {found(t)}",
+                                 ("effects.gas_momentum=true",)))
+    for s in case.suggestions:
+        if s.startswith("--set numerics.max_steps="):
+            head, _, why = s.partition(": ")
+            item = head.split()[1]
+            if case.structural:
+                t = run([item])
+                if t is not None and t.ok:
+                    advice.append(Advice("max_steps", f"{why}; with {item.split('=')[1]} it "
+                                         f"converges in {t.steps} steps", (item,)))
+            else:
+                advice.append(Advice("max_steps", why, (item,), checked=False))
+    if not jam and not fold and case.mode != "converged" and not advice:
+        for items in case.neighbours:
+            t = run(items)
+            if not good(t):
+                continue
+            w = run([], t.state)
+            if w is not None and w.ok:
+                why = (f"the neighbour ({', '.join(items)}) converges cold, and this scene "
+                       f"converges from it in {w.steps} Newton steps")
+                if w.packing:
+                    why += " (at the packing limit: add --allow-packing)"
+                advice.append(Advice("start_from", why, (),
+                                     ("--start-from", case.start_dir), first=tuple(items)))
+                break
+    if jam:
+        advice.append(Advice("allow_packing", "writes the solution anyway, with the "
+                             "violation recorded in summary.json and on stderr", (),
+                             ("--allow-packing",)))
+    return advice

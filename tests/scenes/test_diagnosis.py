@@ -35,7 +35,8 @@ def test_line_search_early_does_not_ask_for_more_steps():
                  nu=np.full(8, 0.3), T=np.full(8, 0.01), packing=0.64)
     assert d.mode == "line_search" and "after 3 of 60" in d.message
     assert not any("max_steps" in s for s in d.suggestions)
-    assert any("converged neighbour" in s for s in d.suggestions)
+    # the record alone names no concrete change (advice comes from search_advice's trials)
+    assert d.suggestions == []
 
 
 def test_step_budget_while_converging_asks_for_more_steps():
@@ -43,7 +44,11 @@ def test_step_budget_while_converging_asks_for_more_steps():
     d = diagnose("max_steps_reached", steps=60, max_steps=60, residual_history=h,
                  nu=np.full(8, 0.3), T=np.full(8, 0.01), tol=1e-40)
     assert d.mode == "step_budget" and d.trend == "converging"
-    assert d.suggestions[0].startswith("raise numerics.max_steps")
+    assert d.suggestions[0].startswith("--set numerics.max_steps=")
+    # rate 0.3 from 10 * 0.3**60 = 4.2e-31 down to 1e-40: ln(4.2e9) / ln(1 / 0.3) = 18.5,
+    # so 19 more steps; twice that and 10 over the 60 taken
+    n = int(d.suggestions[0].partition(":")[0].split("=")[1])
+    assert n % 10 == 0 and n >= 60 + 2 * 19 + 10
 
 
 def test_stalled_near_packing_is_a_jam_with_location():
@@ -53,7 +58,7 @@ def test_stalled_near_packing_is_a_jam_with_location():
     d = diagnose("max_steps_reached", steps=60, max_steps=60, residual_history=h, nu=nu, T=T,
                  r=np.linspace(105.5, 113.5, 10), packing=0.64)
     assert d.trend == "stalled" and d.jammed and d.jam_location == 113.5
-    assert "jams near r/d = 113.5" in d.suggestions[0]
+    assert "jams near r/d = 113.5" in d.notes[0]
     assert not any("max_steps" in s for s in d.suggestions)
 
 
