@@ -343,31 +343,64 @@ def _plot_eos(st, data, fit, g0, rho_s):
 
 # ---- rdf ------------------------------------------------------------------------------------
 
-def run_rdf(args):
-    from .. import enable_float64
+#: Bounds of ``riser rdf``'s sizes, each relative to the window, so that every count and
+#: ratio stays a normal float64 for any finite window: the window's aspect ratio, the
+#: smallest r_max as a share of the shorter side, the number of bins, and the share of each
+#: side the points must span (less means the window and the points are in different units).
+MAX_ASPECT = 1e6
+MIN_R_MAX_SHARE = 1e-6
+MAX_BINS = 100_000
+MIN_SPAN_SHARE = 0.1
 
-    enable_float64()
-    from gasgrain.csvio import read_columns
-    from gasgrain.riser import potential, rdf
+#: Largest granular temperature accepted, m^2/s^2 (velocity fluctuations below light speed).
+MAX_THETA = 299_792_458.0 ** 2
 
+
+def _check_rdf_sizes(args):
+    """Every size check of ``riser rdf`` before the file is read; returns r_max."""
     for name, val in (("--width", args.width), ("--height", args.height)):
         check_range(name, val, 0.0, float("inf"), lo_open=True, hi_open=True)
-    short = min(args.width, args.height)
+    short, long_ = sorted((args.width, args.height))
+    if long_ / short > MAX_ASPECT:
+        raise UserError(f"--width {args.width:g} and --height {args.height:g}: the window's "
+                        f"aspect ratio {long_ / short:.3g} exceeds {MAX_ASPECT:g}")
     if args.r_max is not None:
-        check_range("--r-max", args.r_max, 0.0, short, lo_open=True, hi_open=True)
+        check_range("--r-max", args.r_max, MIN_R_MAX_SHARE * short, short, hi_open=True)
     r_max = 0.25 * short if args.r_max is None else args.r_max
     if args.method == "inner" and not r_max < 0.5 * short:
         raise UserError(f"--r-max={r_max} must be below half the shorter side ({0.5 * short}) "
                         "for --method inner")
     if args.dr is not None:
-        check_range("--dr", args.dr, 0.0, r_max, lo_open=True)
+        check_range("--dr", args.dr, r_max / MAX_BINS, r_max)
     if args.temperature is not None:
-        check_range("--temperature", args.temperature, 0.0, float("inf"), lo_open=True,
-                    hi_open=True)
+        check_range("--temperature", args.temperature, 0.0, MAX_THETA, lo_open=True)
+    return r_max
+
+
+def _check_span(path, x, y, width, height):
+    for name, v, side, opt in (("x", x, width, "--width"), ("y", y, height, "--height")):
+        span = float(np.max(v) - np.min(v))
+        if span < MIN_SPAN_SHARE * side:
+            raise UserError(f"{path}: the points span {span:.4g} in {name}, "
+                            f"{100 * span / side:.3g} % of {opt} {side:g} (at least "
+                            f"{100 * MIN_SPAN_SHARE:g} %): give the window in the unit of x, y")
+
+
+def run_rdf(args):
+    from gasgrain.csvio import read_columns
+    from gasgrain.riser import potential, rdf
+
+    r_max = _check_rdf_sizes(args)
     try:
-        cols, _ = read_columns(args.points, ("x", "y"), ("diameter",), min_rows=1)
+        cols, units = read_columns(args.points, ("x", "y"), ("diameter",), min_rows=1)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+    lengths = {units[k] for k in units}
+    if len(lengths) > 1:
+        raise UserError(f"{args.points}: columns x, y (and diameter) must share one length "
+                        f"unit, got {', '.join(f'{k} [{u}]' for k, u in units.items())}")
+    length_unit = lengths.pop() if lengths else ""
+    dr = r_max / 100 if args.dr is None else args.dr
     d_mean = None
     if "diameter" in cols:
         dia = cols["diameter"]
@@ -377,8 +410,16 @@ def run_rdf(args):
         if 1.5 * d_mean > r_max:
             raise UserError(f"--r-max={r_max} must reach 1.5 x the mean diameter ({1.5 * d_mean}) "
                             "to find the contact peak")
+        if dr > d_mean:
+            raise UserError(f"--dr={dr:g} must be at most the mean diameter ({d_mean:g}) to "
+                            "resolve the contact peak" + ("" if args.dr is not None else
+                                                          " (the default is r_max/100)"))
     try:
         rdf.validate_points(cols["x"], cols["y"], args.width, args.height)
+    except ValueError as exc:
+        raise UserError(f"{args.points}: {exc}") from None
+    _check_span(args.points, cols["x"], cols["y"], args.width, args.height)
+    try:
         res = rdf.radial_distribution(cols["x"], cols["y"], args.width, args.height, dr=args.dr,
                                       r_max=r_max, method=args.method)
     except ValueError as exc:
@@ -387,6 +428,7 @@ def run_rdf(args):
     info = potential.contact_and_barrier(res.r, res.g, d_mean, res.g_stderr)
     summary = {
         "n_particles": res.n_particles, "n_reference": res.n_reference, "method": res.method,
+        "length_unit": length_unit or "the unit of x, y",
         "window": [res.width, res.height], "dr": float(res.edges[1] - res.edges[0]),
         "r_max": float(res.edges[-1]), "d_mean": d_mean,
     } | {k: (v if isinstance(v, bool) or np.isfinite(v) else None) for k, v in info.items()}
@@ -399,29 +441,36 @@ def run_rdf(args):
             "and the W values describe noise" + ("" if d_mean else
                                                  " (no diameter column to locate contact)"))
     summary["warnings"] = warnings
-    columns = [res.r, res.g]
-    header = "r,g"
+    length = length_unit or "length unit of x, y"
+    columns = [("r", res.r), ("g", res.g)]
+    units = {"r": length, "g": "-"}
     if args.temperature is not None:
-        w = np.asarray(potential.potential_of_mean_force(res.g))
-        w = np.where(np.isfinite(w), w, np.nan)
-        columns += [w, potential.mean_force(res.r, res.g)]
-        header += ",W_over_theta,F"
+        with np.errstate(divide="ignore"):
+            w = np.where(res.g > 0, -np.log(np.where(res.g > 0, res.g, 1.0)), np.nan)
+        columns += [("W_over_theta", w), ("F", potential.mean_force(res.r, res.g))]
+        units |= {"W_over_theta": "-", "F": f"1/({length})"}
         summary["temperature"] = args.temperature
         summary["W_contact"] = (args.temperature * info["W_over_theta_contact"]
                                 if np.isfinite(info["W_over_theta_contact"]) else None)
+    comments = [f"radial distribution g(r) of {res.n_particles} particle centres, {res.method} "
+                "edge correction; r is the bin centre"]
+    if args.temperature is not None:
+        comments.append("W_over_theta = -ln g (P2 Eq. 16), F = -d(W/theta)/dr (P2 Eq. 17); "
+                        "empty where g = 0")
     with OutputStage(args.out) as st:
-        np.savetxt(st.path("rdf.csv"), np.column_stack(columns), delimiter=",", header=header,
-                   comments="", fmt="%.10g")
+        write_csv(st, "rdf.csv", columns, units=units, comments=comments)
         st.write_json("summary.json", summary)
-        _plot_rdf(st, res, columns, args.temperature is not None)
-    print(json.dumps({k: summary[k] for k in ("n_particles", "r_contact", "g_contact",
-                                              "contact_peak_resolved")}))
+        _plot_rdf(st, res, [c for _, c in columns], args.temperature is not None, length)
+    peak = ("resolved" if info["contact_peak_resolved"] else "not resolved")
+    print(f"{res.n_particles} particles: contact peak g = {info['g_contact']:.4g} at r = "
+          f"{info['r_contact']:.4g} ({peak}, {info['peak_significance']:.2g} standard errors); "
+          f"wrote {', '.join(st.names)} to {args.out}")
     for w in warnings:
         print(f"gasgrain: warning: {w}", file=sys.stderr)
     return 0
 
 
-def _plot_rdf(st, res, columns, with_force):
+def _plot_rdf(st, res, columns, with_force, length):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -431,13 +480,13 @@ def _plot_rdf(st, res, columns, with_force):
     fig, axes = plt.subplots(n, 1, figsize=(5, 2.6 * n), sharex=True, squeeze=False)
     axes[0, 0].plot(res.r, res.g, "k-")
     axes[0, 0].axhline(1.0, color="0.6", lw=0.8)
-    axes[0, 0].set_ylabel("g(r)")
+    axes[0, 0].set_ylabel("radial distribution g(r) (-)")
     if with_force:
         axes[1, 0].plot(res.r, columns[2], "b-")
-        axes[1, 0].set_ylabel("W/θ = −ln g")
+        axes[1, 0].set_ylabel("W/θ = −ln g (-)")
         axes[2, 0].plot(res.r, columns[3], "r-")
-        axes[2, 0].set_ylabel("F = −d(W/θ)/dr")
-    axes[-1, 0].set_xlabel("r")
+        axes[2, 0].set_ylabel(f"F = −d(W/θ)/dr (1/{length})", fontsize=8)
+    axes[-1, 0].set_xlabel(f"separation r ({length})")
     fig.tight_layout()
     fig.savefig(st.path("rdf.png"), dpi=120)
     plt.close(fig)
@@ -462,10 +511,12 @@ def run_temperature(args):
                                         n_bootstrap=args.bootstrap, seed=args.seed)
     except ValueError as exc:
         raise UserError(f"{args.samples}: {exc}") from None
-    out = est.to_dict() | {"units": {"velocity": "m/s", "theta": "m2/s2"}}
+    out = est.to_dict() | {"units": {"mean": "m/s", "sigma": "m/s", "theta": "m2/s2",
+                                     "theta_stderr": "m2/s2", "anisotropy": "-"},
+                           "quantities": dict(tmod.QUANTITIES)}
     with OutputStage(args.out) as st:
         st.write_json("temperature.json", out)
     se = f" ± {est.theta_stderr:.2g}" if np.isfinite(est.theta_stderr) else ""
     print(f"theta = {est.theta:.4g}{se} m2/s2 (N = {est.n_samples}; "
-          f"assumption: {est.assumption})")
+          f"assumption: {est.assumption}); wrote temperature.json to {args.out}")
     return 0

@@ -61,16 +61,34 @@ def temperature_from_sigmas(sigma_theta, sigma_z, sigma_r=None):
     return (st**2 + sr**2 + sz**2) / 3.0
 
 
+#: What each field of :meth:`TemperatureEstimate.to_dict` holds (written into
+#: ``temperature.json``). ``theta`` is the granular temperature only; the velocity
+#: components are named by their CSV columns (``v_theta`` is the tangential component).
+QUANTITIES = {
+    "theta": "granular temperature (sigma_v_theta^2 + sigma_v_r^2 + sigma_v_z^2)/3 (P2 Eq. 2), "
+             "m2/s2",
+    "theta_stderr": "bootstrap standard error of theta (rows resampled), m2/s2",
+    "mean": "mean of each velocity component: v_theta tangential, v_z vertical, v_r radial, m/s",
+    "sigma": "population standard deviation of each velocity component (P2 Eq. 1), m/s",
+    "anisotropy": "sigma of v_theta / sigma of v_z, dimensionless",
+}
+
+
 @dataclass(frozen=True)
 class TemperatureEstimate:
-    """Result of :func:`granular_temperature` (SI units; velocities m/s, θ m²/s²)."""
+    """Result of :func:`granular_temperature` (SI units; velocities m/s, θ m²/s²).
+
+    ``mean`` and ``sigma`` are keyed by velocity component, ``"v_theta"`` (tangential),
+    ``"v_z"`` (vertical) and, when measured, ``"v_r"`` (radial); ``theta`` is the granular
+    temperature (:data:`QUANTITIES`).
+    """
 
     n_samples: int
-    mean: dict  # component -> mean velocity
-    sigma: dict  # component -> population standard deviation (P2 Eq. 1)
-    theta: float
-    theta_stderr: float  # bootstrap standard error
-    anisotropy: float  # sigma_theta / sigma_z (P2: about 0.1 in the riser)
+    mean: dict  # component (v_theta, v_z, v_r) -> mean velocity, m/s
+    sigma: dict  # component -> population standard deviation (P2 Eq. 1), m/s
+    theta: float  # granular temperature, m^2/s^2
+    theta_stderr: float  # bootstrap standard error of theta
+    anisotropy: float  # sigma v_theta / sigma v_z (P2: about 0.1 in the riser)
     assumption: str
     n_bootstrap: int
 
@@ -113,7 +131,7 @@ def granular_temperature(
     ValueError
         Fewer than 2 samples, components of different length, or non-finite values.
     """
-    comps = {"theta": v_theta, "z": v_z} | ({} if v_r is None else {"r": v_r})
+    comps = {"v_theta": v_theta, "v_z": v_z} | ({} if v_r is None else {"v_r": v_r})
     arrs = {k: np.asarray(v, dtype=float).ravel() for k, v in comps.items()}
     n = {len(a) for a in arrs.values()}
     if len(n) != 1:
@@ -123,20 +141,20 @@ def granular_temperature(
         raise ValueError(f"{n} velocity samples; at least 2 are needed")
     for k, a in arrs.items():
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"velocity component v_{k} contains NaN or inf")
+            raise ValueError(f"velocity component {k} contains NaN or inf")
         if np.max(np.abs(a)) > SPEED_OF_LIGHT:
-            raise ValueError(f"velocity component v_{k} reaches {np.max(np.abs(a)):.3g} m/s, "
+            raise ValueError(f"velocity component {k} reaches {np.max(np.abs(a)):.3g} m/s, "
                              "beyond the speed of light: check the unit (m/s or [cm/s])")
     sig = {k: float(np.std(a)) for k, a in arrs.items()}
-    theta = float(_theta_rows(arrs["theta"], arrs["z"], arrs.get("r")))
+    theta = float(_theta_rows(arrs["v_theta"], arrs["v_z"], arrs.get("v_r")))
     se = float("nan")
     if n_bootstrap > 0:
         rng = np.random.default_rng(seed)
         thetas = []
         for start in range(0, n_bootstrap, 200):  # chunks bound the memory at 200 N
             idx = rng.integers(0, n, size=(min(200, n_bootstrap - start), n))
-            vr = arrs["r"][idx] if "r" in arrs else None
-            thetas.append(_theta_rows(arrs["theta"][idx], arrs["z"][idx], vr))
+            vr = arrs["v_r"][idx] if "v_r" in arrs else None
+            thetas.append(_theta_rows(arrs["v_theta"][idx], arrs["v_z"][idx], vr))
         se = float(np.std(np.concatenate(thetas), ddof=1))
     return TemperatureEstimate(
         n_samples=n,
@@ -144,8 +162,8 @@ def granular_temperature(
         sigma=sig,
         theta=theta,
         theta_stderr=se,
-        anisotropy=sig["theta"] / sig["z"] if sig["z"] > 0 else float("inf"),
-        assumption=MEASURED_R if "r" in arrs else ASSUME_R_EQ_THETA,
+        anisotropy=sig["v_theta"] / sig["v_z"] if sig["v_z"] > 0 else float("inf"),
+        assumption=MEASURED_R if "v_r" in arrs else ASSUME_R_EQ_THETA,
         n_bootstrap=int(n_bootstrap),
     )
 

@@ -20,7 +20,7 @@ def _points(path, n=400, size=20.0, seed=0):
 
 
 def _rows(path):
-    lines = path.read_text().splitlines()
+    lines = [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
     return lines[0].split(","), [ln.split(",") for ln in lines[1:]]
 
 

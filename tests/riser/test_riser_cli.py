@@ -39,7 +39,7 @@ def test_rdf_outputs(tmp_path, capsys):
     assert summary["n_particles"] == 600
     assert {"r_contact", "g_contact"} <= set(summary)
     assert 0.15 <= summary["r_contact"] <= 0.45  # searched in [0.5 d, 1.5 d], d = 0.3
-    data = np.genfromtxt(out / "rdf.csv", delimiter=",", names=True)
+    data = np.genfromtxt(out / "rdf.csv", delimiter=",", names=True, skip_header=3)
     assert data.dtype.names == ("r", "g", "W_over_theta", "F")
     assert (out / "rdf.png").stat().st_size > 0
 
@@ -48,7 +48,8 @@ def test_rdf_without_temperature_has_two_columns(tmp_path, capsys):
     out = tmp_path / "o"
     assert main(["riser", "rdf", str(_points(tmp_path)), "--width", "5", "--height", "20",
                  "--out", str(out)]) == 0
-    assert (out / "rdf.csv").read_text().splitlines()[0] == "r,g"
+    lines = (out / "rdf.csv").read_text().splitlines()
+    assert [ln for ln in lines if not ln.startswith("#")][0] == "r,g"
 
 
 def test_rdf_user_errors(tmp_path, capsys):
@@ -86,6 +87,7 @@ def test_temperature(tmp_path, capsys):
 def test_eos(tmp_path, capsys):
     out = tmp_path / "o"
     assert main(["riser", "eos", "--g0", "bagnold", "--out", str(out)]) == 0
+    assert "gasgrain: warning: data reach only" in capsys.readouterr().err
     res = json.loads((out / "eos.json").read_text())
     for key in ("dilute_limit", "cohesive_share_025"):
         assert set(res[key]) == {"value", "stderr"}
