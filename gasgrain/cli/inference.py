@@ -417,15 +417,15 @@ def run_sensitivity(args) -> int:
         write_csv(st, "sensitivity.csv", cols, units=units, comments=comments)
         st.write_json("summary.json", summary)
         _plot_sensitivity(sm, st.path("sensitivity.png"), log, scene.name, packed,
-                          depth_averaged=bool(model.nz))
+                          depth_averaged=bool(model.nz), xlabel=_xlabel(scene))
     wlog.flush()
     if not sm.ok.any():
         raise NotConvergedError(f"{scene.name}: no sweep point converged; wrote {out}")
     msg = f"{scene.name}: sensitivities of {', '.join(names)} at {nb} point(s)"
-    if not sm.ok.all():
-        msg += f" ({len(failed)} failed)"
-    if packed.any():
-        msg += f" ({int(packed.sum())} at the packing limit)"
+    flags = ([f"{len(failed)} failed"] if failed else []) + (
+        [f"{int(packed.sum())} at the packing limit"] if packed.any() else [])
+    if flags:
+        msg += f" ({', '.join(flags)})"
     if args.check_fd:
         msg += f"; fd_max_rel_diff {sm.fd_max_rel_diff:.2e}"
     print(msg + f"; wrote {', '.join(st.names)} to {out}")
@@ -443,10 +443,30 @@ def _edges(values, log):
     return np.exp(e) if log else e
 
 
-def _plot_sensitivity(sm, path, log, title, packed=None, depth_averaged=False):
-    """Heat maps of dln sqrtT / dln p over r/d and the sweep (curves for one point): failed
-    rows grey and hatched (not the colour of zero), rows at the packing limit outlined in red
-    and hatched, each marked in the legend; labelled colourbars."""
+def _xlabel(scene) -> str:
+    """The profile coordinate's axis label: the radius of the annulus, the distance across
+    the planar cell (both columns are ``r_over_d``)."""
+    if scene is not None and scene.geometry.kind != "annulus":
+        return "x/d (distance from the inner bump plane, in particle diameters)"
+    return "r/d (radius in particle diameters)"
+
+
+def _plot_sensitivity(sm, path, log, title, packed=None, depth_averaged=False,
+                      xlabel=_xlabel(None)):
+    """Write :func:`sensitivity_figure` to ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = sensitivity_figure(sm, log, title, packed, depth_averaged, xlabel)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def sensitivity_figure(sm, log, title, packed=None, depth_averaged=False,
+                       xlabel=_xlabel(None)):
+    """The figure of ``sensitivity.png``: heat maps of dln sqrtT / dln p over r/d and the
+    swept parameter (its name, scene key and unit on the axis; curves for one point); failed
+    rows grey and hatched (not white, the colour of zero), rows at the packing limit outlined
+    in red and hatched, each named in the legend; labelled colourbars."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -457,7 +477,6 @@ def _plot_sensitivity(sm, path, log, title, packed=None, depth_averaged=False):
     p = len(sm.names)
     fig, axes = plt.subplots(1, p, figsize=(4.6 * p, 3.9), squeeze=False)
     quantity = "depth-averaged √T" if depth_averaged else "√T"
-    xlabel = "r/d (radius in particle diameters)"
     for k, ax in enumerate(axes[0]):
         S = np.where(sm.ok[:, None], sm.S[:, :, k], np.nan)
         what = f"∂ln {quantity} / ∂ln {sm.names[k]}"
@@ -472,13 +491,15 @@ def _plot_sensitivity(sm, path, log, title, packed=None, depth_averaged=False):
                         ha="center", va="center", transform=ax.transAxes, color="0.4")
             ax.set_ylabel(f"{what} [1]")
         else:
-            finite = np.abs(S[np.isfinite(S)])
+            # the colour scale of the points inside the theory (a packed row saturates)
+            inside = S[~packed] if (sm.ok & ~packed).any() else S
+            finite = np.abs(inside[np.isfinite(inside)])
             vmax = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
-            cmap = plt.get_cmap("RdBu_r").copy()
-            cmap.set_bad("0.6")
+            over = bool(np.nanmax(np.abs(S)) > vmax) if np.isfinite(S).any() else False
+            cmap = plt.get_cmap("RdBu_r").with_extremes(bad="0.6")
             m = ax.pcolormesh(sm.r_over_d, sm.sweep_values, np.ma.masked_invalid(S),
                               shading="nearest", cmap=cmap, vmin=-vmax, vmax=vmax)
-            cb = fig.colorbar(m, ax=ax)
+            cb = fig.colorbar(m, ax=ax, extend="both" if over else "neither")
             cb.set_label(f"{what} [1]", fontsize=8)
             edges = _edges(sm.sweep_values, log)
             lo_e, hi_e = np.minimum(edges[:-1], edges[1:]), np.maximum(edges[:-1], edges[1:])
@@ -493,10 +514,10 @@ def _plot_sensitivity(sm, path, log, title, packed=None, depth_averaged=False):
                                      label="solve did not converge"))
             for j in np.flatnonzero(packed):
                 ax.add_patch(Rectangle((x0 - dx, lo_e[j]), x1 - x0 + 2 * dx, hi_e[j] - lo_e[j],
-                                       facecolor="none", edgecolor="tab:red", hatch="xx",
+                                       facecolor="none", edgecolor="tab:red", hatch="x",
                                        lw=1.0))
             if packed.any():
-                handles.append(Patch(facecolor="none", edgecolor="tab:red", hatch="xx",
+                handles.append(Patch(facecolor="none", edgecolor="tab:red", hatch="x",
                                      label="at the packing limit (not a prediction)"))
             if handles:
                 ax.legend(handles=handles, fontsize=7, loc="upper center",
@@ -508,8 +529,7 @@ def _plot_sensitivity(sm, path, log, title, packed=None, depth_averaged=False):
         ax.set_title(what, fontsize=9)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 # --------------------------------------------------------------------------- fit
@@ -653,7 +673,8 @@ def run_fit(args) -> int:
             comments.append("the fitted state is at the packing limit (not a prediction)")
         write_csv(st, "fit.csv", cols, units={c: units[c] for c, _ in cols}, comments=comments)
         _plot_fit(data, res, st.path("fit.png"), scene.name,
-                  depth_averaged=bool(model.nz) and not point, packed=_packs(block))
+                  depth_averaged=bool(model.nz) and not point, packed=_packs(block),
+                  xlabel=_xlabel(scene))
     _remove_stale(out, FIT_OUTPUTS, st.names)
     wlog.flush()
     text = ", ".join(f"{n} = {v:.6g} ± {s:.2g}" for n, v, s in
@@ -668,7 +689,20 @@ def run_fit(args) -> int:
     return 0
 
 
-def _plot_fit(data, res, path, title, depth_averaged=False, packed=False):
+def _plot_fit(data, res, path, title, depth_averaged=False, packed=False,
+              xlabel=_xlabel(None)):
+    """Write :func:`fit_figure` to ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = fit_figure(data, res, title, depth_averaged, packed, xlabel)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fit_figure(data, res, title, depth_averaged=False, packed=False, xlabel=_xlabel(None)):
+    """The figure of ``fit.png``: data with error bars and the fitted model (dashed and
+    labelled when the fitted state is at the packing limit) over r/d, the quantity
+    "depth-averaged" on a 2D cell; normalised residuals below."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -694,10 +728,9 @@ def _plot_fit(data, res, path, title, depth_averaged=False, packed=False):
     b.axhline(0.0, color="k", lw=0.5)
     b.plot(res.r_over_d, res.residuals, "o", ms=3)
     b.set_ylabel("(model − data)/σ [1]", fontsize=8)
-    b.set_xlabel("r/d (radius in particle diameters)")
+    b.set_xlabel(xlabel)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 # --------------------------------------------------------------------------- synth

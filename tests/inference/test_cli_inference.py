@@ -16,17 +16,18 @@ DILUTE = SET + ["--set", "flow.nu_mean=0.05"]
 
 @pytest.fixture(scope="module")
 def synth_file(tmp_path_factory):
-    out = tmp_path_factory.mktemp("synth") / "profile.csv"
+    out = tmp_path_factory.mktemp("synth")
     rc = main(["synth", "microgravity-cell-1d", *DILUTE, "--noise", "0.02", "--seed", "4",
                "--out", str(out)])
     assert rc == 0
-    return out
+    return out / "measured.csv"
 
 
 def test_synth_writes_the_fit_format_labelled_simulated(synth_file):
     text = synth_file.read_text()
     assert text.startswith("# SIMULATED DATA")
     assert "r_over_d,sqrtT_over_dU,sigma" in text
+    assert "# units: r_over_d [d], sqrtT_over_dU [dU], sigma [dU]" in text
     meta = json.loads(synth_file.with_suffix(".json").read_text())
     assert meta["simulated"] is True and meta["seed"] == 4
     assert meta["true_parameters"]["rdiss_scale"] == 1.0
@@ -55,7 +56,9 @@ def test_fit_contract(synth_file, tmp_path, capsys):
     assert lo < p["value"] < hi
     assert doc["simulated_data"] is True
     assert (out / "fit.png").stat().st_size > 0
-    tab = np.loadtxt(out / "fit.csv", delimiter=",", skiprows=1)
+    lines = [ln for ln in (out / "fit.csv").read_text().splitlines() if not ln.startswith("#")]
+    assert lines[0].split(",")[0] == "r_over_d"
+    tab = np.loadtxt(lines[1:], delimiter=",")
     assert tab.shape == (16, 5)
 
 
@@ -69,16 +72,18 @@ def test_sensitivity_contract(tmp_path, capsys):
     assert s["params"] == ["rdiss_scale", "e"]
     assert s["sweep"]["key"] == "nu_mean" and len(s["sweep"]["values"]) == 3
     assert s["fd_max_rel_diff"] < 1e-5
-    head = (out / "sensitivity.csv").read_text().splitlines()[0].split(",")
-    assert head == ["nu_mean", "r_over_d", "sqrtT_over_dU", "dlnsqrtT_dln_rdiss_scale",
-                    "dlnsqrtT_dln_e"]
-    assert np.loadtxt(out / "sensitivity.csv", delimiter=",", skiprows=1).shape == (48, 5)
+    lines = [ln for ln in (out / "sensitivity.csv").read_text().splitlines()
+             if not ln.startswith("#")]
+    assert lines[0].split(",") == ["nu_mean", "r_over_d", "sqrtT_over_dU",
+                                   "dlnsqrtT_dln_rdiss_scale", "dlnsqrtT_dln_e"]
+    assert np.loadtxt(lines[1:], delimiter=",").shape == (48, 5)
     assert (out / "sensitivity.png").exists()
 
 
 def test_figure_fig3(tmp_path, capsys):
     out = tmp_path / "fig3"
-    rc = main(["figure", "fig3", "--dimensions", "1", *SET, "--out", str(out)])
+    # the dense 1D case jams (fig3 refuses it without --allow-packing)
+    rc = main(["figure", "fig3", "--dimensions", "1", *SET, "--allow-packing", "--out", str(out)])
     assert rc == 0, capsys.readouterr().err
     s = json.loads((out / "summary.json").read_text())
     assert [c["nu_mean"] for c in s["cases"]] == [0.05, 0.4]
@@ -105,10 +110,9 @@ BAD = [
     (["sensitivity", "microgravity-cell-1d", "--set", "material.e=2", "--param", "e"],
      "material.e"),
     (["fit", "microgravity-cell-1d", "MISSING.csv", "--param", "e"], "MISSING.csv"),
-    (["synth", "microgravity-cell-1d", "--noise", "-0.1", "--out", "x.csv"], "--noise"),
-    (["synth", "microgravity-cell-1d", "--noise", "0.1", "--out", "x.txt"], "--out"),
-    (["synth", "microgravity-cell-1d", "--noise", "0.1", "--seed", "-3", "--out", "x.csv"],
-     "--seed"),
+    (["synth", "microgravity-cell-1d", "--noise", "-0.1"], "--noise"),
+    (["synth", "microgravity-cell-1d", "--noise", "11"], "--noise"),
+    (["synth", "microgravity-cell-1d", "--noise", "0.1", "--seed", "-3"], "--seed"),
     (["figure", "fig3", "--delta", "1.5"], "--delta"),
     (["figure", "fig3", "--nu", "0.7"], "--nu"),
     (["figure", "fig4"], "fig4"),
