@@ -63,6 +63,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
+import os
+import sys
 import threading
 import time
 from typing import Any, NamedTuple
@@ -73,7 +76,6 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from gasgrain import compilation
-from gasgrain.progress import progress_bar
 from gasgrain.scenes import couette
 
 from . import forward
@@ -85,9 +87,15 @@ from .reparam import IDENTITY, Reparam, choose as choose_reparam
 
 
 __all__ = ["PosteriorResult", "LogDensity", "sample", "predictive", "laplace_from_fit",
-           "log_density_at", "ALGORITHMS"]
+           "log_density_at", "ALGORITHMS", "RHAT_MAX", "ESS_MIN_PER_CHAIN", "start_validity",
+           "draws_validity", "inference_data", "write_netcdf", "arviz_available",
+           "ARVIZ_MISSING"]
 
 ALGORITHMS = ("nuts", "rwm")
+#: largest split rank-normalised r-hat accepted (Vehtari et al. 2021, §4)
+RHAT_MAX = 1.01
+#: smallest bulk and tail ESS per chain accepted (Vehtari et al. 2021, §4)
+ESS_MIN_PER_CHAIN = 100
 
 
 # ----------------------------------------------------------------------------------------------
@@ -452,16 +460,68 @@ class PosteriorResult:
 
     def diagnostics(self) -> dict:
         """Per parameter: split rank-normalised r-hat and bulk/tail ESS (Vehtari et al. 2021,
-        Bayesian Anal. 16, 667), by ``blackjax.diagnostics``, of the values."""
+        Bayesian Anal. 16, 667), by ``blackjax.diagnostics``, of the values. r-hat needs two
+        chains (None with one); a value that cannot be computed (e.g. a chain that never
+        moved) is None."""
         from blackjax import diagnostics as dg
+
+        def num(v):
+            v = float(v)
+            return v if math.isfinite(v) else None
 
         out = {}
         for k, n in enumerate(self.names):
             x = jnp.asarray(self.values[:, :, k])
-            rhat = float(dg.rhat(x)) if self.chains > 1 else float("nan")
-            out[n] = dict(rhat=rhat, ess_bulk=float(dg.ess_bulk(x)),
-                          ess_tail=float(dg.ess_tail(x)))
+            rhat = num(dg.rhat(x)) if self.chains > 1 else None
+            out[n] = dict(rhat=rhat, ess_bulk=num(dg.ess_bulk(x)), ess_tail=num(dg.ess_tail(x)))
         return out
+
+    def checks(self, diag: dict | None = None) -> dict:
+        """The convergence checks of ``posterior.json`` (``diagnostics``): the thresholds
+        (:data:`RHAT_MAX`, :data:`ESS_MIN_PER_CHAIN` times the number of chains for the bulk
+        and the tail ESS, no divergent transition after warm-up), per parameter which of them
+        fail (``flags``; a statistic that could not be computed fails), and one warning line
+        with advice per failed check (``warnings``); ``ok`` when none fails."""
+        diag = diag or self.diagnostics()
+        ess_min = ESS_MIN_PER_CHAIN * self.chains
+        flags = {}
+        for n, d in diag.items():
+            flags[n] = dict(
+                rhat=self.chains > 1 and not (d["rhat"] is not None and d["rhat"] <= RHAT_MAX),
+                ess_bulk=not (d["ess_bulk"] is not None and d["ess_bulk"] >= ess_min),
+                ess_tail=not (d["ess_tail"] is not None and d["ess_tail"] >= ess_min))
+        ndiv = int(self.divergent.sum())
+        fmt = lambda v, f: "n/a" if v is None else format(v, f)
+        warnings = []
+        bad = [n for n in self.names if flags[n]["rhat"]]
+        if bad:
+            vals = ", ".join(f"{n} {fmt(diag[n]['rhat'], '.3f')}" for n in bad)
+            warnings.append(
+                f"r-hat above {RHAT_MAX:g} ({vals}): the chains have not mixed; run more "
+                "warm-up and draws (--warmup, --draws), or sample in other coordinates "
+                "(--reparam) or with a tighter --prior")
+        for kind, what in (("ess_bulk", "bulk", ), ("ess_tail", "tail")):
+            bad = [n for n in self.names if flags[n][kind]]
+            if bad:
+                vals = ", ".join(f"{n} {fmt(diag[n][kind], '.0f')}" for n in bad)
+                use = "the mean and sd" if kind == "ess_bulk" else "the 5 % and 95 % quantiles"
+                warnings.append(
+                    f"{what} ESS below {ESS_MIN_PER_CHAIN} per chain, {ess_min} for "
+                    f"{self.chains} chain(s) ({vals}): too few effective draws for {use}; "
+                    "run more draws (--draws) or chains (--chains), or sample in other "
+                    "coordinates (--reparam) or with a tighter --prior")
+        if ndiv:
+            warnings.append(
+                f"{ndiv} divergent transition(s) after warm-up: the sampler may miss part of "
+                "the posterior; raise --target-accept (e.g. 0.95) and --warmup, or sample in "
+                "other coordinates (--reparam) or with a tighter --prior")
+        return dict(
+            thresholds=dict(rhat_max=RHAT_MAX, ess_min_per_chain=ESS_MIN_PER_CHAIN,
+                            ess_bulk_min=ess_min, ess_tail_min=ess_min, divergences_max=0),
+            flags=flags, divergences=ndiv > 0, warnings=warnings, ok=not warnings,
+            rule="split rank-normalised r-hat <= 1.01 and bulk and tail ESS >= 100 per "
+                 "chain (Vehtari et al. 2021, Bayesian Anal. 16, 667), no divergent "
+                 "transition after warm-up")
 
     def draws_table(self) -> tuple[list, np.ndarray]:
         """``(columns, rows)`` of the draws CSV: chain, draw, the values, the unconstrained
@@ -494,7 +554,9 @@ class PosteriorResult:
                 d["fit_value"] = float(self.fit_values[k])
                 d["fit_stderr"] = float(self.fit_stderr[k])
             params[n] = d
-        ess = min(v["ess_bulk"] for v in diag.values())
+        ess = min((v["ess_bulk"] for v in diag.values() if v["ess_bulk"] is not None),
+                  default=None)
+        rhats = [v["rhat"] for v in diag.values() if v["rhat"] is not None]
         samp = self.timing.get("sampling_s", float("nan"))
         return dict(
             names=list(self.names), params=params, algorithm=self.algorithm,
@@ -509,12 +571,95 @@ class PosteriorResult:
             step_size=self.step_size.tolist(), mean_accept=float(self.accept.mean()),
             mean_leapfrog_steps=float(self.n_leapfrog.mean()),
             wall_time_s=float(self.timing["wall_s"]), timing=dict(self.timing),
-            ess_min=ess, ess_per_second=float(ess / samp) if samp > 0 else None,
-            rhat_max=max(v["rhat"] for v in diag.values()),
+            ess_min=ess, ess_per_second=(float(ess / samp) if ess is not None and samp > 0
+                                         else None),
+            rhat_max=max(rhats) if rhats else None, diagnostics=self.checks(diag),
             reparam=self.reparam or dict(kind="none"),
             laplace=None if self.laplace_mean is None else dict(
                 theta_mean=self.laplace_mean.tolist(), theta_cov=self.laplace_cov.tolist()),
         )
+
+
+# ----------------------------------------------------------------------------------------------
+# progress
+
+
+class _Lines:
+    """A stream for tqdm where stderr is not a terminal (a CI log, a file): each refresh
+    becomes one line of its own instead of a carriage-return overwrite."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self._last = None
+
+    def write(self, text):
+        for piece in str(text).replace("\r", "\n").split("\n"):
+            piece = piece.strip()
+            if piece and piece != self._last:
+                self._stream.write(piece + "\n")
+                self._last = piece
+
+    def flush(self):
+        self._stream.flush()
+
+
+class _ProgressBar:
+    """The sampler's progress on stderr (``tqdm``): one bar over warm-up and sampling
+    (``total`` transitions, each one step of every chain), with the phase, the number of
+    chains, the divergent transitions of the phase so far and tqdm's estimate of the time
+    left. On a terminal it redraws at most twice a second; elsewhere (a CI log) it prints
+    one line every 30 s and a last one at the end. ``GASGRAIN_PROGRESS=0`` turns it off."""
+
+    TTY_INTERVAL_S = 0.5
+    LOG_INTERVAL_S = 30.0
+
+    def __init__(self, total: int, chains: int, enabled: bool = True):
+        self._bar = None
+        self._chains = int(chains)
+        self._div = 0
+        self._total = int(total)
+        self._on = (bool(enabled) and total > 0
+                    and os.environ.get("GASGRAIN_PROGRESS", "") != "0")
+
+    def phase(self, name: str) -> None:
+        """Start the phase ``name`` (the bar itself at the first phase)."""
+        self._div = 0
+        if not self._on:
+            return
+        if self._bar is None:
+            from tqdm import tqdm
+
+            tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
+            self._bar = tqdm(
+                total=self._total, desc=name, unit="step",
+                postfix=self._text(), file=sys.stderr if tty else _Lines(sys.stderr),
+                mininterval=self.TTY_INTERVAL_S if tty else self.LOG_INTERVAL_S,
+                dynamic_ncols=tty, ncols=None if tty else 100, ascii=not tty, leave=True,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} "
+                           "[{elapsed}<{remaining}{postfix}]")
+        else:
+            self._bar.set_description_str(name, refresh=False)
+            self._postfix()
+
+    def _text(self) -> str:
+        return f"{self._chains} chains, {self._div} divergent"
+
+    def _postfix(self):
+        self._bar.set_postfix_str(self._text(), refresh=False)
+
+    def step(self, divergent: int = 0) -> None:
+        """One transition of every chain; ``divergent``: how many of them diverged."""
+        if self._bar is None:
+            return
+        if divergent:
+            self._div += int(divergent)
+            self._postfix()
+        self._bar.update(1)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
 
 # ----------------------------------------------------------------------------------------------
@@ -647,13 +792,15 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
                                "solve failed or the optimum lies outside the prior's support)")
     sched = _schedule(warmup)
     n_anchor = [chains]
+    bar = _ProgressBar(warmup + draws, chains,
+                       enabled=bool(progress) and jax.process_index() == 0)
 
     def run(n, offset, warm, desc):
         nonlocal state
         rows, infos = [], []
         t_start = time.perf_counter()
-        for i in progress_bar(range(n), desc=desc,
-                              disable=not progress or jax.process_index() != 0):
+        bar.phase(desc)
+        for i in range(n):
             if (not warm and max_sampling_s is not None and i >= 2
                     and time.perf_counter() - t_start > max_sampling_s):
                 break
@@ -668,17 +815,21 @@ def sample(model, params, data: MeasuredProfile, names, *, priors=(), chains: in
             else:
                 rows.append(_gather((state.theta, state.logdensity)))
                 infos.append(info)
+            bar.step(int(np.sum(info.divergent)))
         return rows, infos
 
-    t0 = time.perf_counter()
-    _, winfo = run(warmup, 0, True, "warm-up")
-    if warmup:
-        state = finish_fn(state)
-    jax.block_until_ready(state.theta)
-    t1 = time.perf_counter()
-    mid = _counts()
-    rows, infos = run(draws, warmup, False, "sampling")
-    t2 = time.perf_counter()
+    try:
+        t0 = time.perf_counter()
+        _, winfo = run(warmup, 0, True, "warm-up")
+        if warmup:
+            state = finish_fn(state)
+        jax.block_until_ready(state.theta)
+        t1 = time.perf_counter()
+        mid = _counts()
+        rows, infos = run(draws, warmup, False, "sampling")
+        t2 = time.perf_counter()
+    finally:
+        bar.close()
     after = _counts()
     phi = np.stack([r[0] for r in rows], axis=1)
     theta = np.asarray(rp.to_theta(jnp.asarray(phi)))
@@ -758,7 +909,7 @@ def _profile_batch(ld: LogDensity):
     def one(theta, params, Y0, z0):
         Y, z, ok = ld.solve(params, theta, Y0, z0)
         y = ld.backend.observables(ld.model, ld.params_at(params, theta), Y, z)[ld.column]
-        return y, ok
+        return y, ok, Y, z
 
     return compilation.jit(
         lambda th, params, Y0, z0: jax.lax.map(lambda t: one(t, params, Y0, z0), th))
@@ -773,14 +924,16 @@ def _observed(ld: LogDensity):
 def _profiles_2d(ld: LogDensity, th, params, Y0, z0):
     """2D: each draw solved by the compiled solver of ``gasgrain solve`` (the one the fit
     already compiled), warm from the fit's state, so no second 2D Newton loop is compiled."""
-    ys, oks = [], []
+    ys, oks, Ys, zs = [], [], [], []
     for t in th:
         p = ld.params_at(params, jnp.asarray(t))
         sol = couette.solve_couette(ld.model, p, jnp.asarray(Y0), jnp.asarray(z0))
         y = np.asarray(_observed(ld)(p, sol.Y, sol.z))
         oks.append(bool(forward._successful(sol)) and bool(np.all(np.isfinite(y))))
         ys.append(y)
-    return np.stack(ys), np.array(oks)
+        Ys.append(np.asarray(sol.Y))
+        zs.append(np.asarray(sol.z))
+    return np.stack(ys), np.array(oks), np.stack(Ys), np.stack(zs)
 
 
 def predictive(result: PosteriorResult, model, params, data: MeasuredProfile, *,
@@ -792,17 +945,21 @@ def predictive(result: PosteriorResult, model, params, data: MeasuredProfile, *,
     quantiles ``model_q05/q50/q95`` at the cell centres, at the data positions the same for
     the model (``data_model_q*``) and for a replicated measurement (model plus
     :math:`\\sigma_i \\xi_i`, ``data_pred_q*``), and ``failed`` (draws whose solve failed).
+    The draws themselves: ``index`` (``(k, 2)``: chain and draw of each solved draw),
+    ``theta`` (their unconstrained values), ``Y``/``z`` (their converged states),
+    ``data_model`` and ``data_replicated`` (``(k, m)``, at the data positions).
     """
     ld = LogDensity(model, tuple(result.names), tuple(result.priors), column, backend)
     th = result.theta.reshape(-1, result.theta.shape[-1])
     idx = np.unique(np.linspace(0, th.shape[0] - 1, min(n, th.shape[0])).astype(int))
     Y0, z0 = result.state
     if getattr(model, "nz", 0):
-        ys, ok = _profiles_2d(ld, th[idx], params, Y0, z0)
+        ys, ok, Ys, zs = _profiles_2d(ld, th[idx], params, Y0, z0)
     else:
-        ys, ok = _profile_batch(ld)(jnp.asarray(th[idx]), params, jnp.asarray(Y0),
-                                    jnp.asarray(z0))
-    ys, ok = np.asarray(ys)[np.asarray(ok)], np.asarray(ok)
+        ys, ok, Ys, zs = _profile_batch(ld)(jnp.asarray(th[idx]), params, jnp.asarray(Y0),
+                                            jnp.asarray(z0))
+    ok = np.asarray(ok)
+    ys, Ys, zs = (np.asarray(a)[ok] for a in (ys, Ys, zs))
     r_model = np.asarray(backend.observables(model, params, jnp.asarray(Y0),
                                              jnp.asarray(z0))["r_over_d"])
     W = interpolation_matrix(r_model, data.r_over_d)
@@ -811,7 +968,173 @@ def predictive(result: PosteriorResult, model, params, data: MeasuredProfile, *,
     rep = yd + np.asarray(data.sigma)[None, :] * rng.standard_normal(yd.shape)
     q = lambda a: np.quantile(a, [0.05, 0.5, 0.95], axis=0)
     m, dm, dp = q(ys), q(yd), q(rep)
+    kept = idx[ok]
     return dict(r_model=r_model, model_q05=m[0], model_q50=m[1], model_q95=m[2],
                 data_model_q05=dm[0], data_model_q50=dm[1], data_model_q95=dm[2],
                 data_pred_q05=dp[0], data_pred_q50=dp[1], data_pred_q95=dp[2],
-                n_draws=int(ok.sum()), failed=int((~ok).sum()))
+                n_draws=int(ok.sum()), failed=int((~ok).sum()),
+                index=np.column_stack(np.divmod(kept, result.draws)), theta=th[kept],
+                Y=Ys, z=zs, data_model=yd, data_replicated=rep)
+
+
+# ----------------------------------------------------------------------------------------------
+# validity of the draws' states
+
+
+def start_validity(scene, model, params, fit, names):
+    """The validity (:class:`gasgrain.scenes.validity.Validity`) of the state the chains
+    start from: the least-squares fit's state ``(fit.Y, fit.z)`` at its values."""
+    from .forward import state_validity
+
+    p = set_values(params, tuple(names), jnp.asarray(np.asarray(fit.values, dtype=float)))
+    return state_validity(scene, model, p, np.asarray(fit.Y), np.asarray(fit.z))
+
+
+def draws_validity(scene, model, params, result: PosteriorResult, band: dict) -> dict:
+    """Per validity criterion, the share of the posterior's draws whose state violates it.
+
+    Evaluated on the draws :func:`predictive` solved (``band``: evenly thinned over every
+    chain, each solved warm from the least-squares state), with the criteria of ``gasgrain
+    solve`` (:func:`inference.forward.state_validity`: the same post-processing and
+    :func:`gasgrain.scenes.validity.assess_scene`, each draw judged with its own parameter
+    values). Returns ``draws_evaluated``, ``draws_total``, ``selection`` (how they were
+    chosen), ``share_violated`` (criterion -> fraction of the evaluated draws),
+    ``any_violated`` (the fraction violating at least one criterion) and ``geometry_notes``
+    (properties of the cell's geometry, the same for every draw: never counted as a
+    violation)."""
+    from gasgrain.scenes import validity as _v
+
+    from .forward import state_validity
+
+    geometry = tuple(getattr(_v, "GEOMETRY_CRITERIA", ("gap_over_radius",)))
+    criteria = [c for c in _v.CRITERIA if c not in geometry]
+    names = tuple(result.names)
+    counts = dict.fromkeys(criteria, 0)
+    n_any, notes = 0, []
+    for th, Y, z in zip(band["theta"], band["Y"], band["z"]):
+        vals = from_unconstrained(names, jnp.asarray(th))
+        v = state_validity(scene, model, set_values(params, names, vals), Y, z)
+        crit = v.block["criteria"]
+        bad = [c for c in criteria if crit[c]["violated"]]
+        for c in bad:
+            counts[c] += 1
+        n_any += bool(bad)
+        for line in v.block.get("geometry_notes", []):
+            if line not in notes:
+                notes.append(line)
+        if not hasattr(_v, "GEOMETRY_CRITERIA"):
+            for c in geometry:
+                if crit.get(c, {}).get("violated") and c not in notes:
+                    notes.append(c)
+    n = len(band["theta"])
+    share = {c: (counts[c] / n if n else None) for c in criteria}
+    return dict(
+        draws_evaluated=n, draws_total=int(result.chains * result.draws),
+        selection=("the draws of the predictive band: evenly thinned over every chain, each "
+                   "solved warm from the least-squares state (--predictive-draws)"),
+        share_violated=share, any_violated=(n_any / n if n else None),
+        geometry_notes=notes)
+
+
+# ----------------------------------------------------------------------------------------------
+# ArviZ InferenceData
+
+
+def _arviz():
+    """``arviz`` (imported without its import-time FutureWarning), or None if missing."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import arviz
+    except ImportError:
+        return None
+    return arviz
+
+
+def _netcdf_engine() -> str | None:
+    import importlib.util
+
+    for engine, module in (("h5netcdf", "h5netcdf"), ("netcdf4", "netCDF4")):
+        if importlib.util.find_spec(module) is not None:
+            return engine
+    return None
+
+
+ARVIZ_MISSING = ("posterior.nc (ArviZ InferenceData) not written: it needs the optional "
+                 "extra, pip install 'gasgrain[arviz]' (arviz and h5netcdf)")
+
+
+def inference_data(result: PosteriorResult, data: MeasuredProfile | None = None,
+                   band: dict | None = None, attrs: dict | None = None):
+    """The draws as an ArviZ ``InferenceData``: ``posterior`` (one variable per parameter,
+    its value, dims ``chain, draw``), ``sample_stats`` (``diverging``, ``lp`` the log
+    posterior density in the sampler's coordinates, ``acceptance_rate``, ``n_steps``
+    leapfrog steps, ``step_size``), and with ``data`` ``observed_data`` (``sqrtT_over_dU``,
+    dim ``point``) and ``constant_data`` (``r_over_d``, ``sigma``); with ``band``
+    (:func:`predictive`) ``posterior_predictive``: the replicated measurement of the draws
+    the band solved, as one chain (``attrs`` ``source_chain``/``source_draw`` give each
+    one's chain and draw in ``posterior``). ``None`` if ArviZ is not installed."""
+    az = _arviz()
+    if az is None:
+        return None
+    c, d, _ = result.values.shape
+    post = {n: np.asarray(result.values[:, :, k]) for k, n in enumerate(result.names)}
+    stats = dict(diverging=np.asarray(result.divergent, dtype=bool),
+                 lp=np.asarray(result.logdensity, dtype=float),
+                 acceptance_rate=np.asarray(result.accept, dtype=float),
+                 n_steps=np.asarray(result.n_leapfrog),
+                 step_size=np.broadcast_to(np.asarray(result.step_size, float)[:, None],
+                                           (c, d)).copy())
+    kw, dims = {}, {}
+    if data is not None:
+        kw["observed_data"] = {"sqrtT_over_dU": np.asarray(data.sqrtT_over_dU, float)}
+        kw["constant_data"] = {"r_over_d": np.asarray(data.r_over_d, float),
+                               "sigma": np.asarray(data.sigma, float)}
+        dims = {k: ["point"] for k in ("sqrtT_over_dU", "r_over_d", "sigma")}
+        if band is not None and band.get("n_draws"):
+            kw["posterior_predictive"] = {
+                "sqrtT_over_dU": np.asarray(band["data_replicated"], float)[None]}
+    import blackjax
+
+    meta = dict(inference_library="blackjax", inference_library_version=blackjax.__version__,
+                sampler=result.algorithm, warmup=int(result.warmup), seed=int(result.seed),
+                units="parameters dimensionless; sqrtT_over_dU = sqrt(T)/dU; r_over_d = r/d")
+    meta.update(attrs or {})
+    idata = az.from_dict(posterior=post, sample_stats=stats, dims=dims, attrs=meta, **kw)
+    if "posterior_predictive" in kw:
+        pp = idata.posterior_predictive
+        pp.attrs.update(
+            source_chain=np.asarray(band["index"][:, 0], dtype=np.int64),
+            source_draw=np.asarray(band["index"][:, 1], dtype=np.int64),
+            note="replicated measurements (model + sigma * N(0, 1)) of the draws the "
+                 "predictive band solved, evenly thinned over every chain, as one chain")
+    return idata
+
+
+def arviz_available() -> bool:
+    """Whether :func:`write_netcdf` can write: ArviZ and a NetCDF backend are installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("arviz") is not None and _netcdf_engine() is not None
+
+
+def write_netcdf(result: PosteriorResult, path, data=None, band=None, attrs=None) -> dict:
+    """Write :func:`inference_data` to ``path`` (NetCDF 4 through h5netcdf or netCDF4).
+    Returns ``{"written": bool, "engine": ..., "note": ...}`` for ``posterior.json``; writes
+    nothing (``written`` False, a note saying how to get the file) when ArviZ or a NetCDF
+    backend is missing."""
+    engine = _netcdf_engine()
+    idata = inference_data(result, data, band, attrs) if engine else None
+    if idata is None:
+        return dict(written=False, engine=None, note=ARVIZ_MISSING)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        idata.to_netcdf(str(path), engine=engine)
+    az = _arviz()
+    groups = list(idata.groups())
+    return dict(written=True, engine=engine, arviz_version=az.__version__, groups=groups,
+                note="ArviZ InferenceData: az.from_netcdf('posterior.nc')")

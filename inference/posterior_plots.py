@@ -1,9 +1,15 @@
-"""Figures of a sampled posterior: corner plot with the Laplace ellipse, predictive band.
+"""Figures of a sampled posterior: corner plot with the Laplace ellipse, trace plot,
+predictive band.
 
 The corner plot is drawn in the sampler's unconstrained coordinates (``ln rdiss_scale``,
 ``logit e``, ...), where the Laplace (Gauss–Newton) approximation of the fit is a Gaussian:
 its marginal densities are overlaid on the histograms and its 1σ and 2σ ellipses
 (Δχ² = 2.30 and 6.18 for two parameters) on the pairwise scatter.
+
+The trace plot shows, per parameter, the value of every chain against the draw number (the
+divergent transitions marked) and each chain's marginal histogram, with the parameter's
+split r-hat and bulk/tail ESS in the title of its row: chains that agree overlap in both
+panels.
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ import numpy as np
 from .parameters import TRANSFORMS
 
 
-__all__ = ["axis_label", "corner_plot", "predictive_plot"]
+__all__ = ["axis_label", "corner_plot", "trace_plot", "predictive_plot"]
 
 _CHI2_2D = (2.30, 6.18)  # 68.3 % and 95.4 % of a 2D Gaussian
 
@@ -89,9 +95,68 @@ def corner_plot(result, path=None, title: str = "", ax_grid=None):
     return fig
 
 
-def predictive_plot(data, band, path=None, title: str = ""):
+def trace_plot(result, path=None, title: str = "", diagnostics: dict | None = None):
+    """Per parameter (one row each): the draws of every chain against the draw number, with
+    the divergent transitions as red ticks under the traces, and each chain's marginal
+    histogram of the value. ``diagnostics``: :meth:`PosteriorResult.diagnostics` (computed
+    when not given), shown in each row's title. Saves to ``path`` if given; returns the
+    figure."""
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(result.names)
+    p = len(names)
+    diag = diagnostics or result.diagnostics()
+    c, d = result.values.shape[:2]
+    fig, axes = plt.subplots(p, 2, figsize=(9.0, 2.3 * p + 0.7), squeeze=False,
+                             gridspec_kw=dict(width_ratios=[3, 1]))
+    draw = np.arange(d)
+    fmt = lambda v, f: "n/a" if v is None else format(v, f)
+    for k, n in enumerate(names):
+        ax, hx = axes[k]
+        x = result.values[:, :, k]
+        lo, hi = float(np.min(x)), float(np.max(x))
+        pad = 0.05 * (hi - lo) if hi > lo else 0.05 * max(abs(hi), 1e-12)
+        bins = np.linspace(lo - pad, hi + pad, 31)
+        for j in range(c):
+            ax.plot(draw, x[j], lw=0.6, alpha=0.8, color=f"C{j % 10}", label=f"chain {j}")
+            hx.hist(x[j], bins=bins, orientation="horizontal", histtype="step",
+                    color=f"C{j % 10}", lw=1.0)
+        dj, dd = np.nonzero(np.asarray(result.divergent, dtype=bool))
+        if dj.size:
+            ax.plot(dd, np.full(dd.size, lo - 0.6 * pad), "|", color="red", ms=8, mew=1.2,
+                    label="divergent")
+        ax.set_ylim(lo - pad, hi + pad)
+        hx.set_ylim(lo - pad, hi + pad)
+        ax.set_xlim(0, max(d - 1, 1))
+        ax.set_ylabel(f"{n} [-]")
+        hx.set_xlabel("draws per bin")
+        hx.tick_params(labelleft=False)
+        q = diag.get(n, {})
+        ax.set_title(f"{n}: r-hat {fmt(q.get('rhat'), '.3f')}, ESS bulk "
+                     f"{fmt(q.get('ess_bulk'), '.0f')}, tail {fmt(q.get('ess_tail'), '.0f')}",
+                     fontsize=8, loc="left")
+        hx.set_title("marginal per chain", fontsize=8)
+        if k == 0 and (c > 1 or dj.size):
+            ax.legend(fontsize=7, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=min(c + 1, 6),
+                      frameon=False, borderaxespad=0.2)
+    axes[-1, 0].set_xlabel("draw (after warm-up)")
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
+
+
+def predictive_plot(data, band, path=None, title: str = "", depth_averaged: bool = False):
     """Data with error bars, the 90 % credible band of the model profile and the 90 %
-    posterior-predictive interval of a replicated measurement (:func:`predictive`)."""
+    posterior-predictive interval of a replicated measurement (:func:`predictive`).
+    ``depth_averaged``: the profile is a 2D cell's depth average (said on the axis)."""
     import matplotlib
 
     if path is not None:
@@ -110,8 +175,8 @@ def predictive_plot(data, band, path=None, title: str = ""):
     lab = "simulated data" if getattr(data, "simulated", False) else "data"
     ax.errorbar(data.r_over_d, data.sqrtT_over_dU, data.sigma, fmt="o", ms=2.5, color="k",
                 elinewidth=0.7, label=lab)
-    ax.set_xlabel("r/d")
-    ax.set_ylabel("sqrt(T)/dU")
+    ax.set_xlabel("r/d [-]")
+    ax.set_ylabel(("depth-averaged " if depth_averaged else "") + r"$\sqrt{T}/\Delta U$ [-]")
     ax.legend(fontsize=7)
     if title:
         ax.set_title(title, fontsize=9)

@@ -1,19 +1,34 @@
 """``gasgrain sample``: the posterior of cell parameters given a measured profile (NUTS).
 
 ``gasgrain sample SCENE MEASURED.csv --param NAME [...] [--prior NAME=DIST(a,b)] [--chains N]
-[--draws N] [--warmup N] [--seed S]`` draws from the posterior with the No-U-Turn sampler
-(:mod:`inference.posterior`; blackjax) and writes, only when the run succeeds,
+[--draws N] [--warmup N] [--seed S] [--allow-packing]`` draws from the posterior with the
+No-U-Turn sampler (:mod:`inference.posterior`; blackjax), showing a progress bar on stderr
+(warm-up and sampling: chains, draws, divergent transitions so far, time left), and writes,
+only when the run succeeds,
 
 - ``posterior.json``: per parameter ``mean``, ``sd``, ``q05``/``q50``/``q95``, ``rhat``,
   ``ess_bulk``/``ess_tail``, the prior and the least-squares value and stderr; the number of
   ``divergences``, ``failed_solves`` (proposals whose steady solve failed, rejected with log
   density -inf) and ``outside_support``; ``forward_solves``, ``wall_time_s``,
   ``ess_per_second`` (the smallest bulk ESS per second of sampling) and the Laplace
-  approximation;
+  approximation; ``diagnostics``: the convergence thresholds (split r-hat <= 1.01, bulk and
+  tail ESS >= 100 per chain, no divergent transition), the flags of each parameter and the
+  warnings; ``validity``: the validity block of the state the chains start from and, per
+  criterion, the share of the draws whose state violates it (``draws``, on the draws the
+  predictive band solves), and ``geometry_notes``; ``arviz``: whether ``posterior.nc`` was
+  written;
 - ``draws.csv``: one row per draw and chain (values and unconstrained coordinates);
 - ``corner.png``: marginals and pairs in the unconstrained coordinates with the Laplace
-  (Gauss-Newton) ellipse; ``predictive.png`` and ``predictive.csv``: the posterior-predictive
-  band of sqrt(T)/dU over the data.
+  (Gauss-Newton) ellipse; ``trace.png``: per parameter the trace of every chain and its
+  marginal; ``predictive.png`` and ``predictive.csv``: the posterior-predictive band of
+  sqrt(T)/dU over the data;
+- ``posterior.nc``: the draws as an ArviZ ``InferenceData`` (NetCDF), when the optional extra
+  is installed (``pip install 'gasgrain[arviz]'``).
+
+Every input (scene, names, priors, the CSV, every option) is checked before anything is
+built or compiled: a bad one exits 2 with one line. A least-squares state at the packing
+limit (the state the chains would start from) exits 3 with ``failure.json`` unless
+``--allow-packing``. Each convergence check that fails prints one warning line with advice.
 
 Priors (default: flat in the unconstrained coordinate within stated physical bounds) are
 described in :mod:`inference.priors`. ``--reparam`` chooses the coordinates the chains move
@@ -32,15 +47,19 @@ gradient the implicit one at the 2D root.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from ._common import NotConvergedError, OutputStage, UserError, default_out
+from ._common import NotConvergedError, OutputStage, UserError, default_out, parse_float
 
 
-__all__ = ["add_parser", "run_sample"]
+__all__ = ["add_parser", "run_sample", "SAMPLE_OUTPUTS"]
+
+#: every file ``gasgrain sample`` may write (an earlier run's that this one did not rewrite are
+#: removed, so the folder describes one run)
+SAMPLE_OUTPUTS = ("posterior.json", "draws.csv", "predictive.csv", "corner.png", "trace.png",
+                  "predictive.png", "posterior.nc", "failure.json")
 
 
 def add_parser(subparsers) -> None:
@@ -49,8 +68,8 @@ def add_parser(subparsers) -> None:
         description="Bayesian posterior of the chosen parameters by the No-U-Turn sampler "
                     "(blackjax), one warm-started steady solve with an implicit gradient per "
                     "log-density evaluation. MEASURED.csv has columns r_over_d, sqrtT_over_dU, "
-                    "sigma. Writes posterior.json, draws.csv, corner.png, predictive.png, "
-                    "predictive.csv.")
+                    "sigma. Writes posterior.json, draws.csv, corner.png, trace.png, "
+                    "predictive.png, predictive.csv and, with the arviz extra, posterior.nc.")
     s.add_argument("scene", metavar="SCENE",
                    help="a built-in scene name (see `gasgrain scenes`) or a TOML file")
     s.add_argument("measured", metavar="MEASURED.csv", help="the measured profile (CSV)")
@@ -76,7 +95,7 @@ def add_parser(subparsers) -> None:
     s.add_argument("--max-tree-depth", type=int, default=8, metavar="D",
                    help="NUTS tree depth limit: at most 2^D leapfrog steps (default "
                         "%(default)s)")
-    s.add_argument("--target-accept", type=float, default=0.8, metavar="A",
+    s.add_argument("--target-accept", type=parse_float, default=0.8, metavar="A",
                    help="step-size adaptation target (default %(default)s)")
     s.add_argument("--reparam", default="auto", choices=("auto", "none", "dissipation"),
                    help="sampling coordinates (the posterior is the same): auto (default) = "
@@ -86,6 +105,10 @@ def add_parser(subparsers) -> None:
                         "q = 1 - e; none = the fit's coordinates")
     s.add_argument("--predictive-draws", type=int, default=200, metavar="N",
                    help="draws solved for the predictive band (default %(default)s)")
+    s.add_argument("--allow-packing", action="store_true",
+                   help="sample even when the least-squares state that starts the chains "
+                        "reaches the packing limit (otherwise: exit 3, failure.json with the "
+                        "validity block)")
     s.add_argument("--out", default=default_out("sample"), metavar="DIR",
                    help="output folder (default: %(default)s)")
     s.set_defaults(func=run_sample)
@@ -96,13 +119,14 @@ def _check_int(name, value, lo, hi):
         raise UserError(f"{name}={value} is outside the allowed range [{lo}, {hi}]")
 
 
-def run_sample(args) -> int:
+def _check_inputs(args):
+    """Every input checked, nothing built or compiled: ``(scene, names, priors, data)``."""
     from inference.measured import check_against_scene, read_profile_csv
     from inference.priors import priors_for
 
-    from .inference import check_names, load_cell
+    from .inference import check_names, load_cell_scene
 
-    scene, model, params = load_cell(args.scene, args.overrides)
+    scene = load_cell_scene(args.scene, args.overrides)
     names = check_names(args.params, scene)
     if args.reparam == "dissipation" and not {"rdiss_scale", "e"} <= set(names):
         raise UserError("--reparam dissipation: needs both --param rdiss_scale and --param e")
@@ -110,6 +134,14 @@ def run_sample(args) -> int:
         priors = priors_for(names, args.priors)
     except ValueError as exc:
         raise UserError(f"--prior: {exc}") from None
+    _check_int("--chains", args.chains, 1, 1024)
+    _check_int("--draws", args.draws, 10, 10**6)
+    _check_int("--warmup", args.warmup, 0, 10**6)
+    _check_int("--seed", args.seed, 0, 2**31 - 1)
+    _check_int("--max-tree-depth", args.max_tree_depth, 1, 12)
+    _check_int("--predictive-draws", args.predictive_draws, 1, 10**5)
+    if not (math.isfinite(args.target_accept) and 0.0 < args.target_accept < 1.0):
+        raise UserError(f"--target-accept={args.target_accept} must be in (0, 1)")
     try:
         data = read_profile_csv(args.measured)
     except ValueError as exc:
@@ -125,36 +157,67 @@ def run_sample(args) -> int:
     if len(data) <= len(names):
         raise UserError(f"{args.measured}: {len(data)} rows cannot determine {len(names)} "
                         "parameters (need more rows than parameters)")
-    import jax
-
-    nd = len(jax.devices())
-    _check_int("--chains", args.chains, 1, 1024)
-    if args.chains % nd:
-        raise UserError(f"--chains={args.chains} must be a multiple of the {nd} devices")
-    _check_int("--draws", args.draws, 10, 10**6)
-    _check_int("--warmup", args.warmup, 0, 10**6)
-    _check_int("--seed", args.seed, 0, 2**31 - 1)
-    _check_int("--max-tree-depth", args.max_tree_depth, 1, 12)
-    _check_int("--predictive-draws", args.predictive_draws, 1, 10**5)
-    if not (math.isfinite(args.target_accept) and 0.0 < args.target_accept < 1.0):
-        raise UserError(f"--target-accept={args.target_accept} must be in (0, 1)")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
+    import jax
+
+    nd = len(jax.devices())
+    if args.chains % nd:
+        raise UserError(f"--chains={args.chains} must be a multiple of the {nd} devices")
+    return scene, names, priors, data
+
+
+def _draws_lines(dv: dict) -> list[str]:
+    """One warning per criterion that some of the evaluated draws violate."""
+    n = dv["draws_evaluated"]
+    lines = []
+    for name, share in dv["share_violated"].items():
+        if share:
+            extra = (" (sampled with --allow-packing: those draws are not predictions)"
+                     if name == "packing" else "")
+            lines.append(f"validity: {100 * share:.3g} % of the posterior's draws "
+                         f"({round(share * n)} of the {n} evaluated) violate {name}{extra}; "
+                         "posterior.json validity.draws gives each share")
+    return lines
+
+
+def run_sample(args) -> int:
+    scene, names, priors, data = _check_inputs(args)
+    out = Path(args.out)
+
+    import jax
 
     from inference import posterior
     from inference.fit import fit_profile
-    from inference.posterior_plots import corner_plot, predictive_plot
+    from inference.posterior_plots import corner_plot, predictive_plot, trace_plot
 
+    from ._common import write_csv
+    from ._run import WarningLog
+    from .inference import _geometry_notes, _log_block, _packs, _refuse, _remove_stale, \
+        cell_model
+
+    model, params = cell_model(scene)
+    nd = len(jax.devices())
+    wlog = WarningLog()
+    allow = bool(getattr(args, "allow_packing", False))
     fit = fit_profile(model, params, data, names)
     if fit.Y is None or not np.all(np.isfinite(fit.Y)) or not np.isfinite(fit.chi2):
         raise NotConvergedError(f"{scene.name}: the steady solve failed at the initial guess "
                                 f"of the least-squares fit that starts the chains "
                                 f"({fit.message}); nothing written")
+    block0 = posterior.start_validity(scene, model, params, fit, names).block
+    if _packs(block0) and not allow:
+        _log_block(wlog, block0, False)
+        wlog.flush()
+        _refuse(scene, block0, "the least-squares state that starts the chains",
+                dict(command="sample", scene=scene.name, params=list(names),
+                     fit_values=np.asarray(fit.values, float).tolist(),
+                     fit_converged=bool(fit.converged)), out, SAMPLE_OUTPUTS)
+    _log_block(wlog, block0, allow)
     if not fit.converged:  # e.g. a ridge: the chains still start at its last point
-        print(f"gasgrain: warning: the least-squares fit that starts the chains stopped "
-              f"before converging ({fit.message}); the Laplace approximation is taken at its "
-              "last point", file=sys.stderr)
+        wlog.warn(f"the least-squares fit that starts the chains stopped before converging "
+                  f"({fit.message}); the Laplace approximation is taken at its last point")
     try:
         res = posterior.sample(model, params, data, names, priors=priors, chains=args.chains,
                                draws=args.draws, warmup=args.warmup, seed=args.seed,
@@ -167,39 +230,66 @@ def run_sample(args) -> int:
         raise NotConvergedError(f"{scene.name}: {exc}; nothing written") from None
     band = posterior.predictive(res, model, params, data, n=args.predictive_draws,
                                 seed=args.seed)
+    dv = posterior.draws_validity(scene, model, params, res, band)
     doc = res.summary()
     import blackjax
 
+    depth = "depth-averaged " if model.nz else ""
+    notes = list(dict.fromkeys(_geometry_notes(block0) + dv["geometry_notes"]))
     doc.update(scene=scene.name, measured=str(args.measured), simulated_data=data.simulated,
+               quantity=f"{depth}sqrt(T)/dU",
                fit_converged=bool(fit.converged), fit_message=fit.message,
                sampler=f"blackjax {blackjax.__version__} NUTS (multinomial, windowed "
                        "adaptation)", cells=model.grid.n, cells_z=int(model.nz),
                dimensions=int(model.dimensions), devices=nd,
                processes=jax.process_count(),
-               predictive=dict(draws_solved=band["n_draws"], failed_solves=band["failed"]))
+               predictive=dict(draws_solved=band["n_draws"], failed_solves=band["failed"]),
+               validity=dict(start=block0, at_packing_limit=_packs(block0),
+                             allow_packing=allow, draws=dv),
+               geometry_notes=notes)
+    for line in doc["diagnostics"]["warnings"]:
+        wlog.warn(line)
+    for line in _draws_lines(dv):
+        wlog.warn(line)
     if jax.process_index() != 0:  # multi-process: one writer
         return 0
     cols, rows = res.draws_table()
+    title = f"{scene.name}: {res.chains} chains x {res.draws} draws"
+    units = {c: "1" for c in cols}
     with OutputStage(out) as st:
+        doc["arviz"] = dict(written=False, engine=None, note=posterior.ARVIZ_MISSING)
+        if posterior.arviz_available():
+            doc["arviz"] = posterior.write_netcdf(
+                res, st.path("posterior.nc"), data, band,
+                attrs=dict(scene=scene.name, quantity=f"{depth}sqrt(T)/dU",
+                           created_by="gasgrain sample"))
         st.write_json("posterior.json", doc)
-        np.savetxt(st.path("draws.csv"), rows, fmt="%.10g", delimiter=",", comments="",
-                   header=",".join(cols))
-        pred = np.column_stack([data.r_over_d, data.sqrtT_over_dU, data.sigma,
-                                band["data_model_q05"], band["data_model_q50"],
-                                band["data_model_q95"], band["data_pred_q05"],
-                                band["data_pred_q95"]])
-        np.savetxt(st.path("predictive.csv"), pred, fmt="%.10g", delimiter=",", comments="",
-                   header="r_over_d,sqrtT_over_dU,sigma,model_q05,model_q50,model_q95,"
-                          "predictive_q05,predictive_q95")
-        title = f"{scene.name}: {res.chains} chains x {res.draws} draws"
+        write_csv(st, "draws.csv", [(c, rows[:, k]) for k, c in enumerate(cols)], units=units,
+                  comments=[f"{scene.name}: posterior draws, {res.chains} chains x "
+                            f"{res.draws} draws after {res.warmup} warm-up steps",
+                            "theta_<name>: the unconstrained coordinate (logit, ln or the "
+                            "value); logdensity: log posterior density up to a constant"])
+        pred = [("r_over_d", data.r_over_d), ("sqrtT_over_dU", data.sqrtT_over_dU),
+                ("sigma", data.sigma), ("model_q05", band["data_model_q05"]),
+                ("model_q50", band["data_model_q50"]), ("model_q95", band["data_model_q95"]),
+                ("predictive_q05", band["data_pred_q05"]),
+                ("predictive_q95", band["data_pred_q95"])]
+        write_csv(st, "predictive.csv", pred, units={c: "d" if c == "r_over_d" else "dU"
+                                                     for c, _ in pred},
+                  comments=[f"{scene.name}: posterior-predictive band of the {depth}"
+                            f"sqrt(T)/dU profile at the data positions ({band['n_draws']} "
+                            "draws solved)",
+                            f"quantity: {depth}sqrt(T)/dU"])
         corner_plot(res, st.path("corner.png"), title=title)
-        predictive_plot(data, band, st.path("predictive.png"), title=title)
-    text = ", ".join(f"{n} = {v['mean']:.5g} ± {v['sd']:.2g} (r-hat {v['rhat']:.3f}, "
-                     f"ESS {v['ess_bulk']:.0f})" for n, v in doc["params"].items())
+        trace_plot(res, st.path("trace.png"), title=title)
+        predictive_plot(data, band, st.path("predictive.png"), title=title,
+                        depth_averaged=bool(model.nz))
+    _remove_stale(out, SAMPLE_OUTPUTS, st.names)
+    fmt = lambda v, f: "n/a" if v is None else format(v, f)
+    text = ", ".join(f"{n} = {v['mean']:.5g} ± {v['sd']:.2g} (r-hat {fmt(v['rhat'], '.3f')}, "
+                     f"ESS {fmt(v['ess_bulk'], '.0f')})" for n, v in doc["params"].items())
     print(f"{scene.name}: {text}; {doc['divergences']} divergences, {doc['failed_solves']} "
           f"failed solves, {doc['forward_solves']} forward solves, "
           f"{doc['wall_time_s']:.1f} s; wrote {', '.join(st.names)} to {out}")
-    if doc["rhat_max"] > 1.05 or doc["divergences"]:
-        print(f"gasgrain: warning: r-hat max {doc['rhat_max']:.3f}, {doc['divergences']} "
-              "divergences: check the chains (more warm-up or draws)", file=sys.stderr)
+    wlog.flush()
     return 0
