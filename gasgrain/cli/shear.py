@@ -3,7 +3,7 @@
 Sweeps ν × St (several ``--nu`` or ``--stokes`` values; ``inf`` = dry), prints a table, the dry
 limit and the limiting Stokes number St* (Φ_v = Γ_c) per ν, and writes ``DIR/shear.csv``
 (columns ``nu,e,friction,rdiss_scale,stokes,T_over_dgamma2,viscous_over_collisional``) and
-``DIR/shear.png`` (T/(dγ̇)² against St, log axes, dry limits dashed). ``--sensitivities`` also
+``DIR/shear.png`` (T/(dγ̇)² against St, log axes, dry limits dashed, St* starred). ``--sensitivities`` also
 writes ``DIR/shear_sensitivities.csv`` (∂ ln T/∂p by implicit differentiation).
 
 All inputs are validated before anything is computed; user errors exit 2 with one line naming
@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from ._common import NotConvergedError, OutputStage, UserError, check_range, default_out
-from ._common import parse_float
+from ._common import parse_float, write_csv
 
 
 __all__ = ["add_parser", "run"]
@@ -115,38 +115,60 @@ def _fmt(x) -> str:
     return ("inf" if x > 0 else "-inf") if math.isinf(x) else f"{x:.10g}"
 
 
+_ST_LABEL = "shear Stokes number St = τ_s γ̇ (-)"
+_T_LABEL = "granular temperature T/(d γ̇)² (-)"
+
+
 def _plot(path, nus, stokes, t, t_dry, st_star, t_star):
+    """T/(d γ̇)² against St per ν, the dry limits dashed and St* (Φ_v = Γ_c) as a star on
+    each curve whose St* lies inside the swept range; the legend lists what is drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     fin = np.isfinite(stokes)
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    fig, ax = plt.subplots(figsize=(6.8, 4.8))
     if not fin.any():  # dry only: the dry limit against nu
         ax.plot(nus, t_dry, marker="o")
         ax.set_yscale("log")
-        ax.set_xlabel("nu")
-        ax.set_ylabel("T / (d gamma_dot)^2 (dry)")
+        ax.set_xlabel("solid volume fraction ν (-)")
+        ax.set_ylabel("dry granular temperature T/(d γ̇)² (-)")
         ax.set_title("Homogeneous simple shear, dry limit J/(15(1 - e_eff))", fontsize=9)
         fig.tight_layout()
         fig.savefig(path, dpi=120)
         plt.close(fig)
         return
+    lo, hi = stokes[fin].min(), stokes[fin].max()
+    stars = 0
+    dashed = False
     for i, nu in enumerate(nus):
-        (line,) = ax.plot(stokes[fin], t[i, fin], marker=".", label=f"nu = {nu:g}")
+        (line,) = ax.plot(stokes[fin], t[i, fin], marker=".", label=f"ν = {nu:g}")
         if np.isfinite(t_dry[i]):
             ax.axhline(t_dry[i], color=line.get_color(), ls="--", lw=0.9)
-        if np.isfinite(st_star[i]) and fin.any():
-            if stokes[fin].min() <= st_star[i] <= stokes[fin].max():
-                ax.plot([st_star[i]], [t_star[i]], "x", color=line.get_color())
+            dashed = True
+        if (np.isfinite(st_star[i]) and np.isfinite(t_star[i]) and t_star[i] > 0
+                and lo <= st_star[i] <= hi):
+            ax.plot([st_star[i]], [t_star[i]], marker="*", ms=13, ls="none",
+                    color=line.get_color(), markeredgecolor="k", markeredgewidth=0.8, zorder=4)
+            stars += 1
+    handles, labels = ax.get_legend_handles_labels()
+    if dashed:
+        handles.append(Line2D([], [], color="0.3", ls="--", lw=0.9))
+        labels.append("dry limit (St = inf)")
+    if stars:
+        handles.append(Line2D([], [], marker="*", ms=11, ls="none", color="0.6",
+                              markeredgecolor="k", markeredgewidth=0.8))
+        labels.append("St*: viscous = collisional dissipation")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("St = tau_s * gamma_dot")
-    ax.set_ylabel("T / (d gamma_dot)^2")
-    ax.set_title("Homogeneous simple shear (dashed: dry limit; x: St* where Phi_v = Gamma_c)",
+    ax.set_xlabel(_ST_LABEL)
+    ax.set_ylabel(_T_LABEL)
+    ax.set_title("Homogeneous simple shear" + ("" if stars == len(nus) else
+                 f" (St* outside the swept St for {len(nus) - stars} of {len(nus)} ν)"),
                  fontsize=9)
-    ax.legend(fontsize=8)
+    ax.legend(handles, labels, fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -186,13 +208,10 @@ def run(args) -> int:
         st_star, ok_star = np.full_like(st_star, np.inf), np.ones_like(ok_star)
         t_star = np.full_like(t_star, np.nan)
 
-    rows = [",".join(CSV_COLUMNS)]
     lines = [f"{'nu':>6} {'e':>5} {'friction':>8} {'rdiss':>6} {'St':>10} "
              f"{'T/(d g)^2':>12} {'Phi_v/Gam_c':>12}"]
     for i, nu in enumerate(nus):
         for j, st in enumerate(stokes):
-            vals = (nu, args.e, args.friction, args.rdiss_scale, st, t[i, j], ratio[i, j])
-            rows.append(",".join(_fmt(v) for v in vals))
             flag = "" if ok[i, j] else "  (not converged)"
             lines.append(f"{nu:6.3g} {args.e:5.3g} {args.friction:8.3g} {args.rdiss_scale:6.3g} "
                          f"{_fmt(st):>10.10} {t[i, j]:12.5g} {ratio[i, j]:12.4g}{flag}")
@@ -208,26 +227,37 @@ def run(args) -> int:
     lines.append("note: isotropic theory; it diverges as nu -> 0 at finite St (Tsao & Koch 1995).")
 
     bad = int((~ok).sum() + (~ok_dry).sum() + (~ok_star).sum())
+    n = grid_nu.size
+    const = lambda v: np.full(n, float(v))  # noqa: E731
+    columns = list(zip(CSV_COLUMNS, (grid_nu, const(args.e), const(args.friction),
+                                     const(args.rdiss_scale), grid_st, t, ratio)))
+    comments = [_CSV_COMMENT.format(e_eff=e_eff, model=args.friction_model, g0=args.g0)]
     with OutputStage(args.out) as stage:
-        stage.write_text("shear.csv", "\n".join(rows) + "\n")
+        write_csv(stage, "shear.csv", columns, units=dict.fromkeys(CSV_COLUMNS, "-"),
+                  comments=comments)
         _plot(stage.path("shear.png"), nus, stokes, t, t_dry, st_star, t_star)
         if args.sensitivities:
-            stage.write_text("shear_sensitivities.csv",
-                             _sensitivity_csv(scene, grid_nu, grid_st, args, kw))
+            _sensitivity_csv(stage, scene, grid_nu, grid_st, args, kw)
     print("\n".join(lines))
-    print(f"wrote {args.out}/shear.csv and {args.out}/shear.png")
+    print(f"wrote {', '.join(stage.names)} to {args.out}")
     if bad:
         raise NotConvergedError(f"{bad} simple-shear solve(s) did not converge (see table)")
     return 0
 
 
-def _sensitivity_csv(scene, grid_nu, grid_st, args, kw) -> str:
+_CSV_COMMENT = ("homogeneous simple shear: steady granular temperature T/(d gamma_dot)^2 per "
+                "solid fraction nu and shear Stokes number St = tau_s gamma_dot (inf: dry); "
+                "e_eff = {e_eff:.6g} ({model}), g0 = {g0}; all columns dimensionless")
+
+
+def _sensitivity_csv(stage, scene, grid_nu, grid_st, args, kw) -> None:
     s = scene.log_temperature_sensitivities(grid_nu, args.e, args.friction, grid_st, **kw)
     names = ["nu", "stokes", "dlnT_dnu", "dlnT_de", "dlnT_dfriction", "dlnT_drdiss_scale",
              "dlnT_dstokes", "dlnT_dlog_eps_m"] + [f"dlnT_dk1_{k}" for k in range(4)]
     cols = [grid_nu, grid_st, s.nu, s.e, s.mu_f, s.rdiss_scale, s.shear_stokes, s.log_eps_m] + \
         [s.k1_coeffs[..., k] for k in range(4)]
-    cols = [np.asarray(c).ravel() for c in cols]
-    out = [",".join(names)]
-    out += [",".join(_fmt(c[i]) for c in cols) for i in range(cols[0].size)]
-    return "\n".join(out) + "\n"
+    write_csv(stage, "shear_sensitivities.csv",
+              [(n, np.asarray(c)) for n, c in zip(names, cols)],
+              units=dict.fromkeys(names, "-"),
+              comments=["d ln T / d parameter of homogeneous simple shear (implicit "
+                        "differentiation), per nu and shear Stokes number St (inf: dry)"])

@@ -19,7 +19,7 @@ def _j(nu):  # Jenkins–Richman J with CS g0 (docs/physics.md §2, §3.1)
 
 def _rows(path):
     with open(path, newline="") as fh:
-        reader = csv.DictReader(fh)
+        reader = csv.DictReader(ln for ln in fh if not ln.startswith("#"))
         assert reader.fieldnames == COLUMNS
         return list(reader)
 
@@ -58,7 +58,7 @@ def test_friction_and_sensitivities(tmp_path):
     assert rows[0]["friction"] == "0.1" and rows[0]["rdiss_scale"] == "2"
     assert float(rows[0]["T_over_dgamma2"]) == pytest.approx(0.4923, abs=6e-5)
     with open(out / "shear_sensitivities.csv", newline="") as fh:
-        sens = list(csv.DictReader(fh))
+        sens = list(csv.DictReader(ln for ln in fh if not ln.startswith("#")))
     assert len(sens) == 2
     assert float(sens[0]["dlnT_dstokes"]) == 0.0  # dry
     assert float(sens[1]["dlnT_dstokes"]) > 0 and float(sens[1]["dlnT_drdiss_scale"]) < 0
@@ -124,7 +124,8 @@ def test_repeated_and_listed_flags_both_make_a_sweep(tmp_path):
     rc = main(["shear", "--nu", "0.4", "--nu", "0.1", "--stokes", "1", "10",
                "--stokes", "inf", "--out", str(out)])
     assert rc == 0
-    rows = (out / "shear.csv").read_text().strip().splitlines()[1:]
+    rows = [ln for ln in (out / "shear.csv").read_text().strip().splitlines()
+            if not ln.startswith("#")][1:]
     assert len(rows) == 2 * 3
     assert {r.split(",")[0] for r in rows} == {"0.4", "0.1"}
 
