@@ -61,7 +61,7 @@ def coordinate_label(planar: bool = False) -> str:
 def _label(column: str, depth_averaged: bool = False) -> str:
     name, symbol = LABELS.get(column, (column.replace("_", " "), ""))
     text = f"{name} {symbol}".strip()
-    return f"depth-averaged {text}" if depth_averaged else text
+    return f"depth-averaged\n{text}" if depth_averaged else text
 
 
 def _strip_rows(validity) -> int:
@@ -108,7 +108,7 @@ def profile_figure(profile: Mapping[str, np.ndarray], *, planes: Sequence[float]
         if column == "us_over_dU" and gas:
             ax.plot(r, np.asarray(profile["ug_over_dU"]), "--", color="C1", label="gas")
             ax.legend(loc="best", fontsize="small")
-            label = ("depth-averaged " if depth_averaged else "") + r"mean velocity $u/\Delta U$"
+            label = ("depth-averaged\n" if depth_averaged else "") + r"mean velocity $u/\Delta U$"
         for x in planes:
             ax.axvline(float(x), color="0.5", lw=0.8, ls=":")
         ax.set_ylabel(label, fontsize="small")
@@ -155,8 +155,8 @@ def fields_figure(fields: Mapping[str, np.ndarray], *, title: str = "", validity
     ``fields``: ``r_over_d`` (nr,), ``z_over_d`` (nz,) and maps of shape (nr, nz); without
     the coordinates the maps are drawn against cell indices. ``validity`` (a
     :class:`gasgrain.scenes.validity.Validity`, optional): the cells where a local criterion
-    is violated are outlined on every map (the jammed cells also sparsely hatched), with a
-    legend on the first map. There are as many panels as maps (no empty panels)."""
+    is violated are outlined on every map (the jammed cells also sparsely hatched), with one
+    legend for the figure under the maps. There are as many panels as maps (no empty panels)."""
     plt = _pyplot()
     coords, maps = _split_fields(fields)
     n = max(len(maps), 1)
@@ -166,12 +166,13 @@ def fields_figure(fields: Mapping[str, np.ndarray], *, title: str = "", validity
     gs = fig.add_gridspec(nrows, ncols)
     r = coords.get("r_over_d")
     z = coords.get("z_over_d")
+    outlined: list[str] = []
     for k, (name, value) in enumerate(maps.items()):
         ax = fig.add_subplot(gs[k // ncols, k % ncols])
         fits = (r is not None and z is not None and value.shape == (np.size(r), np.size(z)))
         if fits:
             x, y = np.asarray(r, float), np.asarray(z, float)
-            xlabel, ylabel = coordinate_label(planar), r"height above the bottom wall $z/d$"
+            xlabel, ylabel = coordinate_label(planar), r"axial position $z/d$ (side walls at the ends)"
         else:
             x, y = np.arange(value.shape[0]), np.arange(value.shape[1])
             xlabel, ylabel = "radial cell index", "axial cell index"
@@ -180,10 +181,19 @@ def fields_figure(fields: Mapping[str, np.ndarray], *, title: str = "", validity
         if validity is not None and hasattr(validity, "masks") and fits:
             from ..scenes.validity import shade_field
 
-            shade_field(ax, x, y, validity, legend=(k == 0))
+            for n in shade_field(ax, x, y, validity, legend=False):
+                if n not in outlined:
+                    outlined.append(n)
         ax.set_title(LABELS.get(name, (name.replace("_", " "),))[0], fontsize="small")
         ax.set_xlabel(xlabel, fontsize="small")
         ax.set_ylabel(ylabel, fontsize="small")
+    if outlined:
+        from ..scenes.validity import outline_handles
+
+        fig.legend(handles=outline_handles(outlined), loc="outside lower center",
+                   ncols=len(outlined), fontsize="small",
+                   title="outlined: outside the theory (hatched: jammed)",
+                   title_fontsize="small")
     if not maps:
         ax = fig.add_subplot(gs[0, 0])
         ax.text(0.5, 0.5, "no 2D fields", ha="center", va="center")

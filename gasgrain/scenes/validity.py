@@ -114,7 +114,7 @@ __all__ = [
     "CELL_STOKES_MIN", "SMALL_SLIP_XI_MAX", "GAP_OVER_RADIUS_MAX", "GEOMETRY_CRITERIA",
     "CellFields", "WallSlip", "CellSettings", "Validity", "assess", "assess_scene",
     "settings_from_scene", "fields_from_solution", "geometry_notes", "log_validity",
-    "LABELS", "shade_profile", "shade_field", "draw_strips",
+    "LABELS", "shade_profile", "shade_field", "outline_handles", "draw_strips",
 ]
 
 #: Freezing point of hard spheres (Hoover & Ree 1968; Torquato 1995): onset of dense flow.
@@ -595,13 +595,24 @@ def shade_profile(ax, validity, names: Sequence[str] | None = None, *, alpha: fl
     return names
 
 
-#: Line styles of the criteria's outlines on (r, z) maps (the colours are ``_COLOURS``).
+#: Line styles of the criteria's outlines on (r, z) maps (the colours are ``_COLOURS``), and
+#: their widths: drawn widest first, so outlines along one edge stay visible side by side.
 _STYLES = {"packing": "-", "dense_flow": "--", "rdiss_fit_range": ":", "local_stokes": "-."}
+_WIDTHS = {"packing": 3.2, "dense_flow": 2.4, "rdiss_fit_range": 1.8, "local_stokes": 1.2}
+
+
+def outline_handles(names: Sequence[str]):
+    """Legend handles (:class:`matplotlib.lines.Line2D`) of the outlines of ``names``."""
+    from matplotlib.lines import Line2D
+
+    return [Line2D([], [], color=_COLOURS[n], ls=_STYLES[n], lw=max(_WIDTHS[n], 1.5),
+                   label=LABELS[n]) for n in names]
 
 
 def _outline(mask, rf, zf):
-    """Segments of the boundary of the True cells of ``mask`` (nr, nz) on faces rf, zf."""
-    m = np.pad(np.asarray(mask, bool), 1)
+    """Segments of the boundary of the True cells of ``mask`` (nr, nz) on faces rf, zf,
+    inside the map (the map's own edges bound a region that reaches them)."""
+    m = np.pad(np.asarray(mask, bool), 1, mode="edge")
     segs = []
     di = m[1:, 1:-1] != m[:-1, 1:-1]  # (nr+1, nz): an edge at r face i between z faces j, j+1
     for i, j in zip(*np.nonzero(di)):
@@ -613,15 +624,16 @@ def _outline(mask, rf, zf):
 
 
 def shade_field(ax, r, z, validity: Validity, names: Sequence[str] | None = None, *,
-                lw: float = 1.4, legend: bool = True) -> list[str]:
+                legend: bool = True) -> list[str]:
     """Outline on an (r, z) map the cells where local criteria are violated: one outline per
     criterion in its colour and line style (``packing`` solid red, ``dense_flow`` dashed
-    orange, ``rdiss_fit_range`` dotted purple, ``local_stokes`` dash-dot olive), and a sparse
-    hatch over the cells at packing; the map stays visible inside the outlines. ``r``,
-    ``z``: the cell centres of the map (1D; faces midway). ``legend``: add a legend of the
-    outlines. Returns the names drawn."""
+    orange, ``rdiss_fit_range`` dotted purple, ``local_stokes`` dash-dot olive; the widest
+    first, so outlines along one edge show side by side), and a sparse white hatch over the
+    cells at packing; the map stays visible inside the outlines. ``r``, ``z``: the cell
+    centres of the map (1D; faces midway). ``legend``: add a legend of the outlines on
+    ``ax`` (:func:`outline_handles` gives the handles for a legend elsewhere). Returns the
+    names drawn."""
     from matplotlib.collections import LineCollection, PatchCollection
-    from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
 
     rf, zf = _faces(np.ravel(r), None), _faces(np.ravel(z), None)
@@ -638,12 +650,12 @@ def shade_field(ax, r, z, validity: Validity, names: Sequence[str] | None = None
             ax.add_collection(PatchCollection(cells, facecolor="none", edgecolor="white",
                                               hatch="/", lw=0.0, alpha=0.6))
         ax.add_collection(LineCollection(_outline(m, rf, zf), colors=_COLOURS[n],
-                                         linestyles=_STYLES[n], linewidths=lw))
+                                         linestyles=_STYLES[n], linewidths=_WIDTHS[n],
+                                         zorder=3 + SHADED.index(n) if n in SHADED else 3))
         drawn.append(n)
     if drawn and legend:
-        ax.legend(handles=[Line2D([], [], color=_COLOURS[n], ls=_STYLES[n], lw=lw,
-                                  label=LABELS[n]) for n in drawn],
-                  loc="lower left", fontsize="xx-small", framealpha=0.8)
+        ax.legend(handles=outline_handles(drawn), loc="lower left", fontsize="xx-small",
+                  framealpha=0.8)
     return drawn
 
 
