@@ -72,9 +72,10 @@ def test_bad_out_rejected_before_any_work(tmp_path):
             line = assert_one_line(rc, err, 2, "--out")
             assert "Traceback" not in line, (cmd, what)
             assert_nothing_left(tmp_path, before)
-    # synth writes a file: a folder, or a file under a file, is refused
+    # synth writes a folder like the others: an existing file, or a folder under a file, is
+    # refused
     synth = ["synth", "microgravity-cell-1d", "--noise", "0.02"]
-    for out in (tmp_path, tmp_path / "afile.txt" / "x.csv", "/sys/gasgrain-test/x.csv"):
+    for out in (tmp_path / "afile.txt", tmp_path / "afile.txt" / "x", "/sys/gasgrain-test/x"):
         rc, _, err = run_main(synth + ["--out", out], cwd=tmp_path)
         assert_one_line(rc, err, 2, "--out")
     assert_nothing_left(tmp_path, before)
