@@ -107,8 +107,16 @@ def check_range(name: str, value: float, lo: float, hi: float, *, lo_open=False,
     if not ok:
         left = "(" if lo_open else "["
         right = ")" if hi_open else "]"
-        raise UserError(f"{name}={value} is outside the allowed range {left}{lo}, {hi}{right}")
+        raise UserError(f"{name}={_num(value)} is outside the allowed range "
+                        f"{left}{_num(lo)}, {_num(hi)}{right}")
     return value
+
+
+def _num(x) -> str:
+    """A bound or value for a message: integers as written, floats to 6 significant digits."""
+    if isinstance(x, float):
+        return ("inf" if x > 0 else "-inf") if math.isinf(x) else f"{x:.6g}"
+    return str(x)
 
 
 # --------------------------------------------------------------------------- --out
