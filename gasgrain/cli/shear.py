@@ -2,9 +2,11 @@
 
 Sweeps ν × St (several ``--nu`` or ``--stokes`` values; ``inf`` = dry), prints a table, the dry
 limit and the limiting Stokes number St* (Φ_v = Γ_c) per ν, and writes ``DIR/shear.csv``
-(columns ``nu,e,friction,rdiss_scale,stokes,T_over_dgamma2,viscous_over_collisional``) and
-``DIR/shear.png`` (T/(dγ̇)² against St, log axes, dry limits dashed, St* starred). ``--sensitivities`` also
-writes ``DIR/shear_sensitivities.csv`` (∂ ln T/∂p by implicit differentiation).
+(columns ``nu,e,friction,rdiss_scale,stokes,T_over_dgamma2,viscous_over_collisional``),
+``DIR/shear.png`` (T/(dγ̇)² against St, log axes, dry limits dashed, St* starred) and
+``DIR/shear.json`` (the run record, e_eff, and per ν the dry limit and St*).
+``--sensitivities`` also writes ``DIR/shear_sensitivities.csv`` (∂ ln T/∂p by implicit
+differentiation).
 
 All inputs are validated before anything is computed; user errors exit 2 with one line naming
 the field and its allowed range; files are staged and renamed into place only on success.
@@ -236,6 +238,8 @@ def run(args) -> int:
         write_csv(stage, "shear.csv", columns, units=dict.fromkeys(CSV_COLUMNS, "-"),
                   comments=comments)
         _plot(stage.path("shear.png"), nus, stokes, t, t_dry, st_star, t_star)
+        stage.write_json("shear.json", _summary(args, e_eff, nus, stokes, t_dry, st_star,
+                                                t_star, bad))
         if args.sensitivities:
             _sensitivity_csv(stage, scene, grid_nu, grid_st, args, kw)
     print("\n".join(lines))
@@ -243,6 +247,33 @@ def run(args) -> int:
     if bad:
         raise NotConvergedError(f"{bad} simple-shear solve(s) did not converge (see table)")
     return 0
+
+
+def _summary(args, e_eff, nus, stokes, t_dry, st_star, t_star, bad) -> dict:
+    """``shear.json``: the inputs, e_eff, and per ν the dry limit and St* (``null`` where it
+    does not exist: no steady state when e_eff = 1 and dry)."""
+    def value(x):
+        x = float(x)
+        return x if math.isfinite(x) else None
+
+    return {
+        "quantity": "homogeneous simple shear: steady T/(d gamma_dot)^2 (dimensionless) per "
+                    "nu and shear Stokes number St = tau_s gamma_dot (dimensionless; inf: dry)",
+        "closures": {"g0": args.g0, "transport": args.transport,
+                     "dissipation": args.dissipation, "friction_model": args.friction_model},
+        "e": args.e, "friction": args.friction, "e_eff": e_eff,
+        "rdiss_scale": args.rdiss_scale, "eps_m": args.eps_m,
+        "stokes": [float(x) for x in stokes],
+        "per_nu": [{"nu": float(nu), "dry_T_over_dgamma2": value(t_dry[i]),
+                    "stokes_star": value(st_star[i]),
+                    "T_over_dgamma2_at_stokes_star": value(t_star[i])}
+                   for i, nu in enumerate(nus)],
+        "stokes_star_definition": "St* where viscous dissipation Phi_v equals collisional "
+                                  "dissipation Gamma_c",
+        "not_converged": bad,
+        "files": {"shear.csv": "T_over_dgamma2 per (nu, stokes)",
+                  "shear.png": "T/(d gamma_dot)^2 against St, dry limits dashed, St* starred"},
+    }
 
 
 _CSV_COMMENT = ("homogeneous simple shear: steady granular temperature T/(d gamma_dot)^2 per "

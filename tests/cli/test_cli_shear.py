@@ -35,7 +35,7 @@ def test_sweep_writes_contract_files(tmp_path, capsys):
     assert len(rows) == 10
     png = (out / "shear.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
-    assert sorted(p.name for p in out.iterdir()) == ["shear.csv", "shear.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["shear.csv", "shear.json", "shear.png"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".gasgrain-tmp")]
     for nu in (0.1, 0.4):
         mine = [r for r in rows if float(r["nu"]) == nu]
