@@ -4,32 +4,47 @@ Figures are kept in a registry, :data:`FIGURES`: each entry is a :class:`Figure`
 line, a function adding its options to its sub-parser, and a runner taking the argparse
 namespace. Register a new one with :func:`register`.
 
+Bare ``gasgrain figure`` prints its help on stdout and exits 0. Every option and the scene are
+checked before anything is built or compiled (bad input: exit 2, one line, no files); floats
+are read by :func:`._common.parse_float` (only the literal ``inf`` means infinity).
+
 ``gasgrain figure fig2 [--scene SCENE] [--set KEY=VALUE ...] [--stokes inf --stokes 50 ...]
 [--slip-threshold 0.01] [--out DIR]`` — P1 Fig. 2 (:mod:`gasgrain.studies.fig2`): the
 depth-averaged sqrt(T)/dU against r/d in the 2D (r, z) cell for Stokes numbers from dry (inf)
 down to viscous-dominated (default inf, 1000, 300, 100, 50, 40), warm-started in decreasing St,
 with ``geometry.dimensions=2`` and ``effects.gas_momentum=true`` unless ``--set`` says otherwise
 (``flow.stokes`` is chosen with ``--stokes``). Writes ``fig2.csv`` (long format, columns
-``stokes, r_over_d, sqrtT_over_dU, nu, us_over_dU, ug_over_dU, ug_minus_us_max_over_dU``; the
-gas columns are ``nan`` for the dry cell), ``fig2.png`` (r/d axis inverted as in P1: outer bumps
-at 114d left, inner at 105d right) and ``summary.json`` (per St: converged, Newton iterations,
-largest |u_g - u_s|/dU and where, slip-layer width in d, the validity block and its warnings,
-also on stderr), and prints a table. A Stokes number
+``stokes, r_over_d, sqrtT_over_dU, nu, us_over_dU, ug_over_dU, ug_minus_us_max_over_dU``
+after ``#`` lines saying the columns are depth averages and giving their units; the gas
+columns are empty for the dry cell), ``fig2.png`` (r/d axis inverted as in P1: outer bumps at
+114d left, inner at 105d right; a Stokes number at the packing limit dashed, its jammed layer
+shaded grey) and ``summary.json`` (per St: converged, Newton iterations, largest
+|u_g - u_s|/dU and where, slip-layer width in d, ``at_packing_limit``, the validity block and
+its warnings; at the top the geometry notes and the warning lines printed). A study flags, it
+does not refuse: on stderr each geometry note once (``gasgrain: note:``) and one warning line
+per violated criterion over all cases, with the number of cases
+(:func:`gasgrain.studies.fig2.validity_report`), before the table on stdout. A Stokes number
 that does not converge is reported, not fatal; if none converges only ``summary.json`` is
 written (exit 3).
 
 ``gasgrain figure fig3 [--dimensions 2|1] [--scene SCENE] [--set KEY=VALUE ...] [--nu 0.05
---nu 0.40] [--delta 0.2] [--out DIR]`` — P1 Fig. 3 (:mod:`inference.fig3`): relative variation
-of the depth-averaged sqrt(T)/dU profile when R_diss changes by ±delta, re-solved and predicted
-to first order from implicit gradients, at the Fig. 2 conditions (St = 50). By default on P1's
-2D (r, z) cell (scene ``microgravity-cell``, 64 x 16; a coarser grid with ``--set
-geometry.cells=32 --set geometry.cells_z=8``); ``--dimensions 1`` uses the radial-only cell
-(default scene ``microgravity-cell-1d``) for comparison; with ``--scene`` and ``--dimensions``
-both given, ``geometry.dimensions`` is set before the ``--set`` overrides. Writes ``fig3.png``
-(the radius of the largest response marked), ``fig3.csv`` (columns ``nu_mean, r_over_d,
-sqrtT_over_dU, resolved_plus, resolved_minus, first_order_plus, first_order_minus``) and
-``summary.json`` (per case: largest variation and the r/d where it occurs, largest re-solved
-vs first-order difference).
+--nu 0.40] [--delta 0.2] [--allow-packing] [--out DIR]`` — P1 Fig. 3 (:mod:`inference.fig3`):
+relative variation of the depth-averaged sqrt(T)/dU profile when R_diss changes by ±delta,
+re-solved and predicted to first order from implicit gradients, at the Fig. 2 conditions
+(St = 50). By default on P1's 2D (r, z) cell (scene ``microgravity-cell``, 64 x 16; a coarser
+grid with ``--set geometry.cells=32 --set geometry.cells_z=8``); ``--dimensions 1`` uses the
+radial-only cell (default scene ``microgravity-cell-1d``) for comparison; with ``--scene`` and
+``--dimensions`` both given, ``geometry.dimensions`` is set before the ``--set`` overrides.
+Each of the three states of a case (base, (1 ± delta) R_diss) gets its validity block. A
+state at the packing limit is refused as ``gasgrain solve`` refuses it: exit 3, only
+``failure.json`` (diagnosis, suggestions, the summary with every block); ``--allow-packing``
+writes the figure anyway, the jammed case dashed and flagged. The dense 1D case (nu_mean 0.40)
+jams against the outer wall, so ``--dimensions 1`` needs ``--nu 0.05`` or ``--allow-packing``.
+Writes ``fig3.png`` (the radius of the largest response marked), ``fig3.csv`` (columns
+``nu_mean, r_over_d, sqrtT_over_dU, resolved_plus, resolved_minus, first_order_plus,
+first_order_minus`` after ``#`` lines with units) and ``summary.json`` (per case: largest
+variation and the r/d where it occurs, largest re-solved vs first-order difference, the
+validity blocks, ``at_packing_limit``).
 """
 
 from __future__ import annotations

@@ -34,12 +34,18 @@ def _run(*argv):
     return rc, out.getvalue(), err.getvalue()
 
 
+def _table(path):
+    """fig2.csv with its ``#`` comment lines skipped, columns by name."""
+    body = [line for line in path.read_text().splitlines() if not line.startswith("#")]
+    return np.genfromtxt(io.StringIO("\n".join(body)), delimiter=",", names=True)
+
+
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("fig2") / "out"
     rc, stdout, stderr = _run("figure", "fig2", *TINY, "--stokes", "100", "--stokes", "inf",
                               "--out", str(out))
-    table = np.genfromtxt(out / "fig2.csv", delimiter=",", names=True) if rc == 0 else None
+    table = _table(out / "fig2.csv") if rc == 0 else None
     return SimpleNamespace(rc=rc, out=out, stdout=stdout, stderr=stderr, table=table)
 
 
@@ -54,7 +60,8 @@ def test_fig2_writes_csv_png_summary(sweep):
     assert sorted(p.name for p in sweep.out.iterdir()) == ["fig2.csv", "fig2.png",
                                                            "summary.json"]
     assert (sweep.out / "fig2.png").read_bytes()[:8] == PNG
-    header = (sweep.out / "fig2.csv").read_text().splitlines()[0]
+    header = next(line for line in (sweep.out / "fig2.csv").read_text().splitlines()
+                  if not line.startswith("#"))
     assert header.split(",") == COLUMNS
     assert sorted(set(sweep.table["stokes"].tolist())) == [100.0, math.inf]
     assert len(_rows(sweep, math.inf)) == len(_rows(sweep, 100.0)) == 8
@@ -63,11 +70,11 @@ def test_fig2_writes_csv_png_summary(sweep):
     assert [c["label"] for c in s["cases"]] == ["dry", "St = 100"]  # dry first, then down
     for c in s["cases"]:
         assert c["converged"] is True and c["newton_iterations"] > 0
-        # the validity block of each St, its warnings also on stderr
+        # the validity block of each St; gap/radius (9/109.5 > 1/15) a note of the geometry
         assert set(c["validity"]["criteria"]) >= {"packing", "dense_flow", "gap_over_radius"}
-        assert c["validity"]["criteria"]["gap_over_radius"]["violated"]  # 9/109.5 > 1/15
-        assert c["warnings"] and all(f"fig2: {c['label']}: {w}" in sweep.stderr
-                                     for w in c["warnings"])
+        assert not any("gap/mean radius" in w for w in c["warnings"])
+    assert len(s["geometry_notes"]) == 1 and "1/15" in s["geometry_notes"][0]
+    assert all(w in sweep.stderr for w in s["warnings"])  # each on stderr, once
     slip = s["cases"][1]["slip"]
     for key in ("max_over_dU", "at_r_over_d", "at_z_over_d", "at_distance_from_boundary_over_d",
                 "at_nearest_boundary", "layer_width_over_d", "threshold_over_dU"):
@@ -126,7 +133,7 @@ def test_fig2_reports_a_jammed_stokes_number(sweep, tmp_path):
     assert [c["converged"] for c in s["cases"]] == [True, False]
     assert any(line.split()[:2] == ["10", "NO"] for line in stdout.splitlines())
     assert "St = 10 did not converge" in stderr
-    t = np.genfromtxt(out / "fig2.csv", delimiter=",", names=True)
+    t = _table(out / "fig2.csv")
     assert set(t["stokes"].tolist()) == {100.0}
 
 
