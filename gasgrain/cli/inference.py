@@ -2,22 +2,36 @@
 
 - ``gasgrain sensitivity SCENE --param NAME [--param ...] [--sweep KEY=START:STOP:N[:log]]
   [--check-fd]`` writes ``sensitivity.csv`` (one row per sweep value and radius: the sweep
-  value, ``r_over_d``, ``sqrtT_over_dU`` and ``dlnsqrtT_dln_<name>`` per parameter),
-  ``sensitivity.png`` (heat maps over r and the swept value) and ``summary.json`` (``params``,
-  ``sweep``, ``converged``, and with ``--check-fd`` ``fd_max_rel_diff``).
+  value, ``r_over_d``, ``sqrtT_over_dU`` and ``dlnsqrtT_dln_<name>`` per parameter, after
+  comment and units lines), ``sensitivity.png`` (heat maps over r and the swept value; failed
+  rows grey and hatched, rows at the packing limit outlined and hatched) and ``summary.json``
+  (``params``, ``sweep``, ``converged``, ``failed`` with the reason of each failed point,
+  ``validity`` per point, ``at_packing_limit``, ``violated``, ``geometry_notes``; with
+  ``--check-fd`` ``fd_max_rel_diff``).
 - ``gasgrain fit SCENE MEASURED.csv --param NAME [...]`` fits by weighted least squares
   (:mod:`inference.fit`) and writes ``fit.json`` (``params.<name>.value``/``stderr``,
-  ``correlation``, ``chi2_per_dof``, ``iterations``, ``converged``; with ``--profile NAME`` a
-  profile-likelihood interval), ``fit.csv`` and ``fit.png`` (data, fit, residuals).
+  ``correlation``, ``chi2_per_dof``, ``iterations``, ``converged``, ``validity`` of the fitted
+  state, ``initial_state``; with ``--profile NAME`` a profile-likelihood interval),
+  ``fit.csv`` and ``fit.png`` (data, fit, residuals).
   MEASURED.csv: columns ``r_over_d, sqrtT_over_dU, sigma`` (:mod:`inference.measured`).
-- ``gasgrain synth SCENE --noise REL --seed S --out FILE.csv`` writes a simulated measurement
-  in that format (labelled ``# SIMULATED DATA``) and ``FILE.json`` with the truth.
+- ``gasgrain synth SCENE --noise REL --seed S --out DIR`` writes a simulated measurement
+  ``DIR/measured.csv`` in that format (labelled ``# SIMULATED DATA``) and
+  ``DIR/measured.json`` with the truth and the validity block of the sampled state.
 
 Parameter names are those of the cell's parameter table
 (:data:`gasgrain.scenes.couette.parameters.PARAMETERS`: ``rdiss_scale``, ``k1`` or
 ``k1_0..k1_3``, ``e``, ``e_w``, ``stokes``, ..., and in 2D the side-wall ``e_sw``, ``mu_sw``,
-``beta0_sw``, ``side_speed``) or scene keys such as ``flow.stokes``. Every input is validated before any solve (exit 2, nothing
-written); a fit or sweep that does not converge writes its files and exits 3.
+``beta0_sw``, ``side_speed``) or scene keys such as ``flow.stokes``.
+
+Every input is validated after the scene is loaded (:func:`load_cell_scene`) and before the
+model is built (:func:`cell_model`) or anything compiled: exit 2, one line, nothing written.
+Every state a command uses is judged by the validity block of ``gasgrain solve``
+(:func:`inference.forward.state_validity`): ``synth`` (the sampled state) and ``fit`` (its
+initial state, before any fitting, and the fitted state) refuse a state at the packing limit
+(exit 3, only ``failure.json``) unless ``--allow-packing``; ``sensitivity`` flags each sweep
+point. Other violated criteria are one warning line each (:class:`._run.WarningLog`), the
+geometry's gap/radius criterion one note. A fit or sweep that does not converge writes its
+files and exits 3. docs/inverse-problems.md describes the outputs.
 """
 
 from __future__ import annotations
@@ -233,9 +247,25 @@ def _packing_message(scene, block, what: str, doc: dict) -> tuple[dict, str]:
     """``failure.json`` and the one-line message of a state at the packing limit, as
     ``gasgrain solve`` writes them (:func:`gasgrain.cli.solve._packing_failure`), for the
     state ``what`` (e.g. "the fitted state"); ``doc`` goes into the failure's summary."""
-    from .solve import _packing_failure
+    summary = {"command": doc.get("command"), **doc}
+    try:
+        from .solve import _packing_failure
 
-    failure, message = _packing_failure(scene, {"command": doc.get("command"), **doc}, block)
+        failure, message = _packing_failure(scene, summary, block)
+    except (ImportError, TypeError, KeyError):  # the same contents, built here
+        e = block["criteria"]["packing"]
+        diagnosis = (f"nu reaches {e['worst']:.3f}, at or beyond the packing limit "
+                     f"{e['bound']:g} of g0 = {block.get('g0')}, in {100 * e['fraction']:.3g} "
+                     "% of the cell: the layer is jammed and kinetic theory has no "
+                     "collisional steady state there; the converged numbers are not a "
+                     "prediction")
+        suggestions = ["raise flow.stokes or lower flow.nu_mean",
+                       "--allow-packing writes the results anyway, with the violation "
+                       "reported"]
+        failure = dict(result="packing_limit", diagnosis=diagnosis, validity=block,
+                       suggestions=suggestions,
+                       summary={**summary, "converged": False, "numerically_converged": True})
+        message = f"{scene.name}: Newton converged, but {diagnosis}; try: {suggestions[0]}"
     message = message.replace("Newton converged, but", f"{what}: Newton converged, but", 1)
     if "--allow-packing" not in message:
         message += "; or --allow-packing writes the results anyway, with the violation recorded"
