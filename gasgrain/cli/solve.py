@@ -13,7 +13,14 @@ nothing), then calls :func:`gasgrain.scenes.couette.solve_scene`. On success it 
 - ``summary.json``: the solver summary (convergence, balances, the validity block,
   warnings, geometry notes, timing) plus the full scene under ``"scene"``;
 - ``profile.png`` (the profile, and under it the validity strips); and in 2D
-  ``fields.npz`` and ``fields.png`` (the maps, with the validity outlines).
+  ``fields.npz`` and ``fields.png`` (the maps, with the validity outlines);
+- ``state.npz``: the solver's unknowns (:mod:`gasgrain.scenes.couette.warmstart`), which
+  ``--start-from DIR`` reads to start a later solve of the same grid and effects there (a
+  state of another grid or unknowns exits 2 naming the scene key, before any compile).
+
+The suggestions of ``failure.json`` (``suggestions``, and ``advice``: each as the arguments
+to add) are tried before they are given (:mod:`gasgrain.scenes.couette.advice`; the kinds
+in docs/failures.md).
 
 A solve that does not converge writes only ``failure.json`` (the failure mode and its
 diagnosis, residual history, dominant equation and location, the extremes of the last iterate
@@ -54,7 +61,7 @@ from ._common import NotConvergedError, OutputStage, OutsideTheoryError, UserErr
 __all__ = ["add_parser", "run_scenes", "run_solve", "OUTPUT_FILES"]
 
 OUTPUT_FILES = ("profile.csv", "summary.json", "profile.png", "fields.npz", "fields.png",
-                "failure.json")
+                "failure.json", "state.npz")
 PROFILE_COLUMNS = ("r_over_d", "nu", "T_over_dU2", "sqrtT_over_dU", "us_over_dU")
 #: Units of the profile columns (dimensionless cell units, docs/physics.md §1).
 PROFILE_UNITS = {"r_over_d": "d", "nu": "-", "T_over_dU2": "dU^2", "sqrtT_over_dU": "dU",
@@ -104,6 +111,10 @@ def add_parser(subparsers) -> None:
     q.add_argument("--allow-packing", action="store_true",
                    help="write the solution even where the solid fraction reaches the packing "
                         "limit (otherwise: exit 3, failure.json with the validity block)")
+    q.add_argument("--start-from", metavar="DIR",
+                   help="start Newton from the solution an earlier `gasgrain solve` wrote to "
+                        "DIR (its state.npz; same grid and effects, other parameters may "
+                        "differ); if Newton fails from there, the default start follows")
     q.set_defaults(func=run_solve)
 
 
@@ -148,6 +159,40 @@ def _load_solver():
                             "in this installation") from None
         raise
     return solve_scene
+
+
+def _start_state(args, scene):
+    """The state of ``--start-from DIR`` checked against the scene's grid and unknowns
+    (before anything is compiled: a mismatch exits 2 naming the scene key), or None."""
+    if not getattr(args, "start_from", None):
+        return None
+    from ..scenes.couette.parameters import model_from_scene
+    from ..scenes.couette.warmstart import load_state, state_mismatch
+
+    try:
+        state = load_state(args.start_from)
+    except ValueError as exc:
+        raise UserError(f"--start-from {args.start_from}: {exc}") from None
+    why = state_mismatch(model_from_scene(scene), state)
+    if why:
+        raise UserError(f"--start-from {args.start_from}: {why}")
+    return state
+
+
+def _advice(args, scene, result, out: Path) -> list:
+    """The tried suggestions of a failed or jammed solve
+    (:func:`gasgrain.scenes.couette.advice.advise`); the base scene of ``start_from`` is the
+    command's scene without its parameter overrides, its folder ``OUT-start``."""
+    from ..scenes.couette.advice import advise
+    from ..scenes.couette.parameters import PARAMETERS
+
+    keys = {p.scene_key for p in PARAMETERS}
+    kept = [o for o in args.overrides if str(o).partition("=")[0].strip() not in keys]
+    try:
+        base = load_scene(args.scene, kept)
+    except SceneError:
+        base = None
+    return advise(scene, result, base=base, start_dir=f"{out}-start")
 
 
 def _check_out(out: Path) -> None:
@@ -235,7 +280,7 @@ def _print_warnings(summary) -> None:
     log.flush()
 
 
-def _packing_failure(scene, summary, validity) -> tuple[dict, str]:
+def _packing_failure(scene, summary, validity, advice=()) -> tuple[dict, str]:
     """``failure.json`` contents and the one-line message of a jammed solution."""
     e = validity["criteria"]["packing"]
     w = e.get("where") or {}
@@ -249,17 +294,15 @@ def _packing_failure(scene, summary, validity) -> tuple[dict, str]:
                  f"{100 * e['fraction']:.3g} % of the cell{where}: the layer is jammed and "
                  "kinetic theory has no collisional steady state there; the converged numbers "
                  "are not a prediction")
-    suggestions = ["raise flow.stokes or lower flow.nu_mean",
-                   "make the walls less dissipative (bumps.e, bumps.mu)",
-                   "--allow-packing writes the solution anyway, with the violation reported"]
-    if validity.get("g0") == "carnahan_starling":
-        suggestions.insert(0, 'material.g0 = "torquato" (diverges at random close packing, '
-                              "so nu stays below it)")
+    # each suggestion tried first (gasgrain.scenes.couette.advice); --allow-packing always
+    suggestions = [a.text for a in advice] or [
+        "--allow-packing: writes the solution anyway, with the violation recorded"]
     failure = dict(result="packing_limit", diagnosis=diagnosis, validity=validity,
-                   suggestions=suggestions, summary={**summary, "converged": False,
-                                                     "numerically_converged": True})
-    message = (f"{scene.name}: Newton converged, but {diagnosis}; try: "
-               f"{suggestions[0]}, or --allow-packing to write the solution anyway")
+                   suggestions=suggestions, advice=[a.to_dict() for a in advice],
+                   summary={**summary, "converged": False, "numerically_converged": True})
+    tip = "" if suggestions[0].startswith("--allow-packing") else \
+        ", or --allow-packing to write the solution anyway"
+    message = f"{scene.name}: Newton converged, but {diagnosis}; try: {suggestions[0]}{tip}"
     return failure, message
 
 
@@ -274,9 +317,11 @@ def run_solve(args) -> int:
     if args.check:
         sys.stdout.write(scene_to_toml(scene))
         return 0
+    start = _start_state(args, scene)
     solve_scene = _load_solver()
     try:
-        result = solve_scene(scene, progress=True)
+        result = solve_scene(scene, progress=True,
+                             **({} if start is None else {"initial": start}))
     except SceneError as exc:
         raise UserError(str(exc)) from None
     except NotImplementedError as exc:
@@ -284,6 +329,11 @@ def run_solve(args) -> int:
 
     summary = dict(result.summary)
     summary["scene"] = scene_to_dict(scene)
+    if start is not None:
+        summary["start_from"] = str(args.start_from)
+        if (summary.get("initial_guess") or {}).get("start_failed"):
+            print(f"gasgrain: warning: --start-from {args.start_from}: Newton did not converge "
+                  "from its state; the default start followed", file=sys.stderr)
     converged = bool(result.converged)
     failure = dict(result.failure or {})
     if converged and not _all_finite(result):
@@ -296,7 +346,8 @@ def run_solve(args) -> int:
         summary["geometry_notes"] = list(validity.get("geometry_notes") or [])
     packing = bool(converged and validity and validity["criteria"]["packing"]["violated"])
     if packing and not getattr(args, "allow_packing", False):
-        failure, message = _packing_failure(scene, summary, validity)
+        failure, message = _packing_failure(scene, summary, validity,
+                                            _advice(args, scene, result, out))
         with OutputStage(out) as st:
             st.write_json("failure.json", failure)
         _remove_stale(out, st.names)
@@ -305,6 +356,10 @@ def run_solve(args) -> int:
                                  files={"failure.json": out / "failure.json"})
     if not converged:
         summary["converged"] = False
+        if result.converged is False:
+            advice = _advice(args, scene, result, out)
+            failure.update(suggestions=[a.text for a in advice],
+                           advice=[a.to_dict() for a in advice])
         with OutputStage(out) as st:
             st.write_json("failure.json", {**failure, "summary": summary})
         _remove_stale(out, st.names)
@@ -325,6 +380,12 @@ def run_solve(args) -> int:
                   units={n: PROFILE_UNITS[n] for n, _ in columns if n in PROFILE_UNITS},
                   comments=_profile_comments(scene))
         st.write_json("summary.json", summary)
+        if result.Y is not None:
+            from ..scenes.couette.parameters import model_from_scene
+            from ..scenes.couette.warmstart import state_arrays
+
+            np.savez(st.path("state.npz"),
+                     **state_arrays(model_from_scene(scene), scene, result.Y, result.z))
         plots.plot_profile(result.profile, st.path("profile.png"), planes=scene.bump_planes,
                            title=title, validity=validity, planar=planar,
                            depth_averaged=two_d)

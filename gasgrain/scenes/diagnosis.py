@@ -472,10 +472,11 @@ def search_advice(case: AdviceCase, trial) -> list[Advice]:
             if w is not None and w.ok:
                 why = (f"the neighbour ({', '.join(items)}) converges cold, and this scene "
                        f"converges from it in {w.steps} Newton steps")
+                opts = ("--start-from", case.start_dir)
                 if w.packing:
-                    why += " (at the packing limit: add --allow-packing)"
-                advice.append(Advice("start_from", why, (),
-                                     ("--start-from", case.start_dir), first=tuple(items)))
+                    why += " (to a state at the packing limit, which --allow-packing writes)"
+                    opts += ("--allow-packing",)
+                advice.append(Advice("start_from", why, (), opts, first=tuple(items)))
                 break
     if jam:
         advice.append(Advice("allow_packing", "writes the solution anyway, with the "

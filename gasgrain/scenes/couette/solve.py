@@ -500,7 +500,8 @@ def _failure(model, params, sol, fn, cont) -> dict:
     return failure_report(model, params, sol, fn, _state(model, params, sol.Y, sol.z), cont)
 
 
-def solve_scene(scene, progress: bool = False, log_validity: bool = False) -> CouetteResult:
+def solve_scene(scene, progress: bool = False, log_validity: bool = False,
+                initial=None) -> CouetteResult:
     """Solve a Couette scene (1D, or 2D with ``geometry.dimensions = 2``); see
     :class:`CouetteResult` and the README for outputs (2D adds ``.fields`` for
     ``fields.npz``). ``progress`` is accepted for interface compatibility.
@@ -511,7 +512,14 @@ def solve_scene(scene, progress: bool = False, log_validity: bool = False) -> Co
     the warnings go to ``logging.getLogger("gasgrain")`` at WARNING and the notes at INFO
     (:func:`gasgrain.scenes.validity.log_validity`), each prefixed with the scene name;
     off by default, so a caller that reports the block itself (the CLI) prints nothing
-    twice."""
+    twice.
+
+    ``initial``: a converged state of the same model structure to start from (a
+    :class:`CouetteResult`, a ``(Y, z)`` pair, or a :class:`.warmstart.SavedState`, e.g. an
+    earlier run's ``state.npz``): Newton starts there (:func:`solve_couette` with ``Y0, z0``)
+    and, if that fails, the cold start and Stokes continuation follow; ``summary
+    ["initial_guess"]`` says which (``guess``: ``"given"``, and ``start_failed``). A state of
+    another grid or unknowns raises :class:`ValueError` naming the mismatch."""
     require_float64()
     if scene.numerics.precision != "float64":
         raise NotImplementedError(
@@ -527,7 +535,16 @@ def solve_scene(scene, progress: bool = False, log_validity: bool = False) -> Co
     compile_s = time.perf_counter() - t0
     programs = {k: v - before[k] for k, v in stats().items()}
     t0 = time.perf_counter()
-    sol, path, guess_info = solve_robust(model, params, with_info=True)
+    if initial is None:
+        sol, path, guess_info = solve_robust(model, params, with_info=True)
+    else:
+        from .warmstart import initial_state
+
+        sol, path, guess_info = solve_robust(model, params, *initial_state(model, initial),
+                                             with_info=True)
+        if not _ok(sol):
+            sol, path, guess_info = solve_robust(model, params, with_info=True)
+            guess_info = dict(guess_info, start_failed=True)
     cont = guess_info.pop("continuation", None)
     jax.block_until_ready(sol.Y)
     solve_s = time.perf_counter() - t0
@@ -547,6 +564,8 @@ def solve_scene(scene, progress: bool = False, log_validity: bool = False) -> Co
         )
     else:
         summary.update(newton_iterations=int(sol.steps))
+        if initial is not None:
+            summary["initial_guess"] = guess_info
     summary.update(
         residual_norm=float(sol.residual_norm),
         stokes=St if math.isfinite(St) else "inf",
