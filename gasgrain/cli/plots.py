@@ -192,7 +192,8 @@ def fields_figure(fields: Mapping[str, np.ndarray], *, title: str = "", validity
 
         fig.legend(handles=outline_handles(outlined), loc="outside lower center",
                    ncols=len(outlined), fontsize="small",
-                   title="outlined: outside the theory (hatched: jammed)",
+                   title="outlined: outside the theory" + (
+                       " (hatched: jammed)" if "packing" in outlined else ""),
                    title_fontsize="small")
     if not maps:
         ax = fig.add_subplot(gs[0, 0])
