@@ -80,6 +80,8 @@ class FitResult:
     message: str = ""
     #: the first forward solve, at the initial guess: ``(values, Y, z, ok)``
     initial: tuple | None = None
+    #: whether the solve at ``values`` converged (``Y``, ``z`` are then its state)
+    state_ok: bool = True
 
     @property
     def chi2_per_dof(self) -> float:
@@ -313,7 +315,7 @@ def fit_profile(model, params, data: MeasuredProfile, names, *, init=None, metho
         dof=dof, iterations=int(it), converged=bool(conv and ev.ok),
         n_forward_solves=prob.n_solves, method=method, r_over_d=prob.r,
         y_model=prob.W @ ev.y, residuals=rho, Y=ev.Y, z=ev.z, message=msg,
-        initial=prob.first,
+        initial=prob.first, state_ok=bool(ev.ok),
     )
 
 

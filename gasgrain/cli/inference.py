@@ -660,7 +660,7 @@ def run_fit(args) -> int:
                       max_iter=args.max_iter, scale_covariance=args.scale_covariance,
                       state=(ev0.Y, ev0.z) if bool(ev0.ok) else None)
     fitted = set_values(params, res.names, np.asarray(res.values))
-    final_ok = res.Y is not None and bool(np.all(np.isfinite(res.y_model)))
+    final_ok = res.state_ok and res.Y is not None and bool(np.all(np.isfinite(res.y_model)))
     block = state_validity(scene, model, fitted, res.Y, res.z).block if final_ok else None
     doc = res.to_dict()
     point = data.z_over_d is not None
