@@ -272,7 +272,8 @@ def _fig3_packing_failure(scene, cases, summary) -> tuple[dict, str]:
         states = ", ".join({"base": "base R_diss", "plus": f"R_diss x {1 + c.delta:g}",
                             "minus": f"R_diss x {1 - c.delta:g}"}[k] for k in c.packing_states)
         parts.append(f"{_nu_label(c.nu_mean)}: nu reaches {e['worst']:.3f}{where} ({states})")
-    limit = jammed[0].validity["packing_limit"] if jammed[0].validity else None
+    limit = next(b["packing_limit"] for c in jammed
+                 for b in (c.validity, *c.resolved_validity.values()) if b)
     fine = [c.nu_mean for c in cases if not c.at_packing_limit]
     diagnosis = (f"the solid fraction reaches the packing limit {limit:g} of g0 = "
                  f"{scene.material.g0} in {len(jammed)} of {len(cases)} cases ("

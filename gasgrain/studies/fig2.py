@@ -546,7 +546,7 @@ def plot_fig2(result: Fig2Result, path=None, *, ax=None, title: str = ""):
     if failed:
         ax.text(0.02, 0.02, "not converged: " + ", ".join(failed), transform=ax.transAxes,
                 fontsize=7, color="C3")
-    ax.legend(fontsize=8, loc="upper center")
+    ax.legend(fontsize=8, loc="best")
     if title:
         ax.set_title(title, fontsize=9)
     if fig is not None:
