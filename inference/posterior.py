@@ -1103,6 +1103,7 @@ def inference_data(result: PosteriorResult, data: MeasuredProfile | None = None,
                 units="parameters dimensionless; sqrtT_over_dU = sqrt(T)/dU; r_over_d = r/d")
     meta.update(attrs or {})
     idata = az.from_dict(posterior=post, sample_stats=stats, dims=dims, attrs=meta, **kw)
+    idata.posterior.attrs.update(meta)
     if "posterior_predictive" in kw:
         pp = idata.posterior_predictive
         pp.attrs.update(

@@ -105,6 +105,8 @@ def _check(prior: Prior) -> Prior:
     return prior
 
 
+#: a decimal number (no nan, inf, hexadecimal or digit separators; overflow is caught by _check)
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 _PATTERN = re.compile(r"^\s*([A-Za-z_][\w.]*)\s*=\s*([a-z]+)\s*\(([^()]*)\)\s*$")
 
 
@@ -121,10 +123,15 @@ def parse_prior(text: str) -> Prior:
     if kind not in KINDS:
         raise ValueError(f"prior {text!r}: unknown distribution '{kind}' "
                          f"(allowed: {', '.join(KINDS)})")
-    try:
-        vals = [float(x) for x in args.split(",")] if args.strip() else []
-    except ValueError:
-        raise ValueError(f"prior {text!r}: arguments must be numbers") from None
+    parts = [x.strip() for x in args.split(",")] if args.strip() else []
+    if not all(_NUMBER.fullmatch(x) for x in parts):
+        raise ValueError(f"prior {text!r}: arguments must be decimal numbers such as 0.5 or "
+                         "1e-3")
+    vals = [float(x) for x in parts]
+    for x, v in zip(parts, vals):
+        if not math.isfinite(v):
+            raise ValueError(f"prior {text!r}: {x} overflows a float64 (arguments must be "
+                             "finite)")
     if len(vals) != _NARGS[kind]:
         raise ValueError(f"prior {text!r}: {kind} takes {_NARGS[kind]} arguments")
     return _check(Prior(name, kind, *vals))

@@ -193,7 +193,7 @@ def run_sample(args) -> int:
     from inference.posterior_plots import corner_plot, predictive_plot, trace_plot
 
     from ._common import write_csv
-    from ._run import WarningLog
+    from ._run import WarningLog, provenance
     from .inference import _geometry_notes, _log_block, _packs, _refuse, _remove_stale, \
         cell_model
 
@@ -259,10 +259,14 @@ def run_sample(args) -> int:
     with OutputStage(out) as st:
         doc["arviz"] = dict(written=False, engine=None, note=posterior.ARVIZ_MISSING)
         if posterior.arviz_available():
+            prov = provenance()
             doc["arviz"] = posterior.write_netcdf(
                 res, st.path("posterior.nc"), data, band,
                 attrs=dict(scene=scene.name, quantity=f"{depth}sqrt(T)/dU",
-                           created_by="gasgrain sample"))
+                           created_by="gasgrain sample",
+                           gasgrain_version=prov["gasgrain_version"],
+                           jax_version=prov["jax_version"] or "",
+                           command_line=" ".join(prov["command_line"]), date=prov["date"]))
         st.write_json("posterior.json", doc)
         write_csv(st, "draws.csv", [(c, rows[:, k]) for k, c in enumerate(cols)], units=units,
                   comments=[f"{scene.name}: posterior draws, {res.chains} chains x "

@@ -328,15 +328,17 @@ def test_cli_sample_writes_outputs_and_refuses_bad_input(cell, tmp_path):
                "--chains", "2", "--draws", "30", "--warmup", "20", "--seed", "3",
                "--predictive-draws", "10", "--out", str(out)])
     assert rc == 0
-    names = sorted(p.name for p in out.iterdir())
+    names = sorted(p.name for p in out.iterdir() if p.name != "posterior.nc")
     assert names == ["corner.png", "draws.csv", "posterior.json", "predictive.csv",
-                     "predictive.png"]
+                     "predictive.png", "trace.png"]
     doc = json.loads((out / "posterior.json").read_text())
     for key in ("mean", "sd", "q05", "q50", "q95", "rhat", "ess_bulk"):
         assert key in doc["params"]["rdiss_scale"]
     for key in ("divergences", "failed_solves", "wall_time_s", "ess_per_second"):
         assert key in doc
-    rows = np.loadtxt(out / "draws.csv", delimiter=",", skiprows=1)
+    lines = [ln for ln in (out / "draws.csv").read_text().splitlines()
+             if not ln.startswith("#")]  # comment and units lines, then the header
+    rows = np.loadtxt(lines[1:], delimiter=",")
     assert rows.shape[0] == 60
     bad = tmp_path / "bad"
     assert doc["reparam"] == {"kind": "none"}  # one parameter: the fit's coordinates

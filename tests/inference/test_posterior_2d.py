@@ -45,15 +45,18 @@ def test_cli_sample_runs_on_the_2d_cell_and_rejects_failed_solves(cell2d, tmp_pa
                "--chains", "2", "--draws", "12", "--warmup", "10", "--seed", "1",
                "--predictive-draws", "4", "--out", str(out)])
     assert rc == 0
-    assert sorted(p.name for p in out.iterdir()) == [
-        "corner.png", "draws.csv", "posterior.json", "predictive.csv", "predictive.png"]
+    assert sorted(p.name for p in out.iterdir() if p.name != "posterior.nc") == [
+        "corner.png", "draws.csv", "posterior.json", "predictive.csv", "predictive.png",
+        "trace.png"]
     doc = json.loads((out / "posterior.json").read_text())
     assert doc["dimensions"] == 2 and doc["cells_z"] == 4 and doc["cells"] == 8
     p = doc["params"]["rdiss_scale"]
     assert np.isfinite(p["mean"]) and p["sd"] > 0 and "rhat" in p
     assert doc["predictive"]["failed_solves"] == 0 and doc["predictive"]["draws_solved"] == 4
     assert isinstance(doc["failed_solves"], int) and doc["forward_solves"] > 0
-    rows = np.loadtxt(out / "draws.csv", delimiter=",", skiprows=1)
+    lines = [ln for ln in (out / "draws.csv").read_text().splitlines()
+             if not ln.startswith("#")]  # comment and units lines, then the header
+    rows = np.loadtxt(lines[1:], delimiter=",")
     assert rows.shape[0] == 24 and np.all(np.isfinite(rows))
     # the sampled positions are solvable; the posterior sits near the least-squares value
     assert abs(p["mean"] - p["fit_value"]) < 5 * p["fit_stderr"]
