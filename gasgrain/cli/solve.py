@@ -182,9 +182,14 @@ def _start_state(args, scene):
 def _advice(args, scene, result, out: Path) -> list:
     """The tried suggestions of a failed or jammed solve
     (:func:`gasgrain.scenes.couette.advice.advise`); the base scene of ``start_from`` is the
-    command's scene without its parameter overrides, its folder ``OUT-start``."""
+    command's scene without its parameter overrides, its folder ``OUT-start``. A result
+    of another solver (a test double) gets none: the trials run the Couette solver."""
     from ..scenes.couette.advice import advise
     from ..scenes.couette.parameters import PARAMETERS
+    from ..scenes.couette.solve import CouetteResult
+
+    if not isinstance(result, CouetteResult):
+        return []
 
     keys = {p.scene_key for p in PARAMETERS}
     kept = [o for o in args.overrides if str(o).partition("=")[0].strip() not in keys]
@@ -380,7 +385,7 @@ def run_solve(args) -> int:
                   units={n: PROFILE_UNITS[n] for n, _ in columns if n in PROFILE_UNITS},
                   comments=_profile_comments(scene))
         st.write_json("summary.json", summary)
-        if result.Y is not None:
+        if getattr(result, "Y", None) is not None:
             from ..scenes.couette.parameters import model_from_scene
             from ..scenes.couette.warmstart import state_arrays
 

@@ -72,7 +72,8 @@ def test_packing_exits_3_with_the_diagnosis(tmp_path, capsys, fake):
     crit = fail["validity"]["criteria"]["packing"]
     assert crit["violated"] and 0.75 < crit["worst"] < 0.81
     assert crit["where"]["r_over_d"][1] == pytest.approx(114.0)
-    assert "jammed" in fail["diagnosis"] and "torquato" in fail["suggestions"][0]
+    # a fake solver's result gets no tried advice (tests/scenes/test_advice.py): only the flag
+    assert "jammed" in fail["diagnosis"] and fail["suggestions"][0].startswith("--allow-packing")
     assert fail["summary"]["converged"] is False and fail["summary"]["numerically_converged"]
     assert "gasgrain: outside the theory:" in err and f"{crit['worst']:.3f}" in err
     assert len(_warnings(err)) == len(fail["validity"]["violated"]) >= 2

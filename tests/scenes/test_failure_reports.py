@@ -99,9 +99,11 @@ def test_cli_line_is_diagnosis_and_first_suggestion(dilute, monkeypatch, capsys,
                "--out", str(out)])
     err = capsys.readouterr().err
     assert rc == 3 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
-    assert res.failure["message"] in err and f"try: {res.failure['suggestions'][0]}" in err
     saved = json.loads((out / "failure.json").read_text())
     assert saved["mode"] == res.failure["mode"] and "last_iterate" in saved
+    # the CLI's suggestions are the tried advice (tests/scenes/test_advice.py)
+    assert saved["suggestions"] == [a["text"] for a in saved["advice"]]
+    assert res.failure["message"] in err and f"try: {saved['suggestions'][0]}" in err
 
 
 def test_very_dilute_cell_converges_with_margin(dilute):
