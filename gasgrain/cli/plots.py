@@ -118,7 +118,7 @@ def profile_figure(profile: Mapping[str, np.ndarray], *, planes: Sequence[float]
     if validity is not None:
         from ..scenes.validity import draw_strips
 
-        draw_strips(axes[3], validity, (lo, hi), walls=planes)
+        draw_strips(axes[3], validity, (lo, hi))
     axes[-1].set_xlim(lo, hi)
     xlabel = coordinate_label(planar)
     axes[-1].set_xlabel(xlabel + ("  (dotted: bump-centre planes)" if planes else ""))
@@ -172,7 +172,8 @@ def fields_figure(fields: Mapping[str, np.ndarray], *, title: str = "", validity
         fits = (r is not None and z is not None and value.shape == (np.size(r), np.size(z)))
         if fits:
             x, y = np.asarray(r, float), np.asarray(z, float)
-            xlabel, ylabel = coordinate_label(planar), r"axial position $z/d$ (side walls at the ends)"
+            xlabel = coordinate_label(planar)
+            ylabel = r"axial position $z/d$ (side walls at the ends)"
         else:
             x, y = np.arange(value.shape[0]), np.arange(value.shape[1])
             xlabel, ylabel = "radial cell index", "axial cell index"

@@ -659,11 +659,11 @@ def shade_field(ax, r, z, validity: Validity, names: Sequence[str] | None = None
     return drawn
 
 
-def draw_strips(ax, validity, r_range: Sequence[float], *, walls: Sequence[float] = ()) -> list[str]:
+def draw_strips(ax, validity, r_range: Sequence[float]) -> list[str]:
     """Draw the validity block on its own axis ``ax`` (sharing x = r/d with the profile
-    panels): one thin row per violated criterion, a bar over each r interval where it is
-    violated (a global criterion over the whole cell, the wall criterion at the walls
-    ``walls``), and one grey row per geometry note. Rows never overlap, so no colours mix,
+    panels; ``r_range`` its limits): one thin row per violated criterion, a bar over each r
+    interval where it is violated (a global criterion over the whole cell, the wall
+    criterion at the violating walls), and one grey hatched row per geometry note. Rows never overlap, so no colours mix,
     and the data panels stay clean. With nothing violated the axis says so. Returns the
     names drawn (criteria, then geometry notes)."""
     block = _block(validity)
