@@ -4,10 +4,13 @@ Pure NumPy functions on plain arrays (no JAX, no solver): :func:`assess` takes t
 fields of a converged 1D or 2D Couette-cell solution (:class:`CellFields`) and the few scene
 numbers the criteria need (:class:`CellSettings`) and returns a :class:`Validity` whose
 ``block`` is the JSON-able ``validity`` table of ``summary.json``, ``warnings`` one line per
-violated criterion, and ``masks`` the violating cells (for field plots). Shading helpers for
-matplotlib axes: :func:`shade_profile` (r intervals on profile plots, from the block alone, so
-it also works on a ``summary.json`` read back) and :func:`shade_field` (masked overlay on
-(r, z) maps).
+violated criterion, ``notes`` one line per geometry note, and ``masks`` the violating cells
+(for field plots). :func:`geometry_notes` gives a scene's notes without solving it;
+:func:`log_validity` logs a block. Drawing helpers for matplotlib axes, from the block alone
+where they can (so they also work on a ``summary.json`` read back): :func:`draw_strips` (the
+block on an axis of its own under a profile, one row per criterion), :func:`shade_profile`
+(translucent r intervals on a profile axis), and :func:`shade_field` (outlines of the
+violating cells on (r, z) maps, from the masks).
 
 Units are those of the cell scenes (docs/physics.md §1): lengths in d, speeds in ΔU, T in
 ΔU², times in d/ΔU (so :math:`\tau_s^* = \mathrm{St}\,W/d`).
