@@ -17,7 +17,11 @@ this definition; for parameters that may be negative (``k1_1``, ``log_eps_m``) :
 
 A sweep evaluates :math:`S` over a list of values of one (traced) parameter, batched
 (:func:`inference.forward.evaluate_batch`: ``vmap``, sharded chunks, warm-started
-continuation for members whose cold solve fails). ``check_fd=True`` adds central finite
+continuation for members whose cold solve fails). In 1D a member that still fails is solved
+once more as ``gasgrain solve`` solves it (:func:`gasgrain.scenes.couette.solve_robust`:
+direct, then Stokes continuation from the nearly dry cell); it is recovered if that
+converges, and otherwise ``reasons`` holds the solver's outcome (its result code and how far
+the continuation got). ``check_fd=True`` adds central finite
 differences in :math:`\ln p` (relative step ``fd_step``, the perturbed solves batched too) and
 the largest relative difference
 
@@ -73,34 +77,88 @@ class SensitivityMap:
     reasons: list | None = None
 
 
-def _failure_reasons(model, sweep_key, values, ok, steps) -> list:
-    """Why each failed sweep point failed, from the solver's outcome (None where it
-    converged): the cold solve's Newton steps (and whether they hit the iteration limit) and
-    whether a converged neighbour was there to continue from."""
+def _robust_retry(model, pb, ev, j, backend, wrt):
+    """Point ``j`` of a 1D sweep whose batched solve and continuation failed, solved as
+    ``gasgrain solve`` solves it (:func:`gasgrain.scenes.couette.solve_robust`: the direct
+    solve, then Stokes continuation from the nearly dry cell). Returns ``(evaluation or None,
+    reason or None)``: the warm evaluation at its state when it converges, else the solver's
+    reason for the failure."""
+    from gasgrain.scenes import couette
+    from gasgrain.solver import RESULTS
+
+    pj = jax.tree.map(lambda a: a[j], pb)
+    if backend.robust is not forward.COUETTE.robust:  # another physics: its robust solve
+        Y, z, ok = backend.robust(model, pj)
+        if ok:
+            evj = forward.evaluate(model, pj, Y, z, backend=backend, wrt=wrt)
+            if bool(evj.ok):
+                return evj, None
+        return None, "the backend's robust solve did not converge"
+    sol, path, info = couette.solve_robust(model, pj, with_info=True)
+    if forward._converged(sol):
+        evj = forward.evaluate(model, pj, sol.Y, sol.z, backend=backend, wrt=wrt)
+        if bool(evj.ok):
+            return evj, None
+        return None, ("the solve converged but the profile or its Jacobian is not finite")
+    why = RESULTS[sol.result] or "the solve did not converge"
+    cont = info.get("continuation")
+    if cont:
+        reached = cont.get("converged") or []
+        where = (f"Stokes continuation from St = {couette_start():g} reached St = "
+                 f"{reached[-1]:.4g}" if reached else
+                 f"Stokes continuation from St = {couette_start():g} found no converged state")
+        if cont.get("failed_at") is not None:
+            where += f" and failed at St = {float(cont['failed_at']):.4g}"
+        return None, f"{why.rstrip('.')} ({where})"
+    return None, (f"{why.rstrip('.')} (after {int(sol.steps)} Newton steps from the scene's "
+                  "initial guess)")
+
+
+def couette_start() -> float:
+    """The Stokes number where the robust solve's continuation starts (the nearly dry cell)."""
+    from gasgrain.scenes.couette.solve import STOKES_CONTINUATION_START
+
+    return float(STOKES_CONTINUATION_START)
+
+
+def _retry_failed(model, pb, ev, backend, wrt):
+    """A 1D sweep's evaluation with each failed point retried by :func:`_robust_retry`: the
+    rows it recovers replaced, and ``{j: reason}`` of the points that still fail."""
+    reasons = {}
+    rows = {}
+    for j in np.flatnonzero(~np.asarray(ev.ok)):
+        evj, why = _robust_retry(model, pb, ev, int(j), backend, wrt)
+        if evj is None:
+            reasons[int(j)] = why
+        else:
+            rows[int(j)] = evj
+    if not rows:
+        return ev, reasons
+
+    def put(batch, *vals):
+        batch = np.array(batch)
+        for k, v in zip(rows, vals):
+            batch[k] = v
+        return batch
+
+    fields = [jax.tree.map(put, getattr(ev, f), *[getattr(r, f) for r in rows.values()])
+              for f in ("y", "jac", "Y", "z", "ok", "steps")]
+    return forward.Evaluation(*fields), reasons
+
+
+def _failure_reasons(model, ok, reasons) -> list:
+    """Why each sweep point failed (None where it converged): the solver's reason from
+    :func:`_retry_failed` (1D), or what was tried (2D)."""
     out = []
-    good = np.flatnonzero(ok)
-    limit = int(getattr(model, "max_steps", 0) or 0)
     for j, okj in enumerate(ok):
         if okj:
             out.append(None)
-            continue
-        n = int(steps[j])
-        if model.nz:
-            text = ("the 2D continuation step from the previous sweep point and the cold solve "
-                    "(1D profile as the guess, Stokes continuation) did not converge")
+        elif j in reasons:
+            out.append(reasons[j])
         else:
-            cold = (f"the cold solve from the scene's initial guess stopped after {n} Newton "
-                    f"steps" + (" (the iteration limit)" if limit and n >= limit else
-                                " without converging (residual not reduced or not finite)"))
-            if good.size:
-                k = int(good[np.argmin(np.abs(good - j))])
-                near = (f"{sweep_key} = {values[k]:.6g}" if sweep_key is not None
-                        else f"point {k}")
-                text = (f"{cold}, and the warm-started continuation from the nearest converged "
-                        f"point ({near}) stalled (step halved below 1/16)")
-            else:
-                text = f"{cold}; no sweep point converged, so there was none to continue from"
-        out.append(text)
+            out.append("the 2D continuation step from the previous sweep point and the cold "
+                       "solve (1D profile as the guess, Stokes continuation) did not converge"
+                       if model.nz else "the solve did not converge")
     return out
 
 
@@ -168,12 +226,15 @@ def sensitivity_map(model, params, names, sweep_key: str | None = None, sweep_va
     kw = dict(chunk=chunk, progress=progress, backend=backend,
               wrt=forward.jacobian_choice(model, names))
     ev = forward.evaluate_batch(model, pb, **kw)
+    reasons = {}
+    if not model.nz and not np.all(ev.ok):
+        ev, reasons = _retry_failed(model, pb, ev, backend, kw["wrt"])
     r = np.asarray(backend.observables(model, params, ev.Y[0], ev.z[0])["r_over_d"])
     S = _elasticities(ev, pb, names)
     S = np.where(ev.ok[:, None, None], S, np.nan)  # failed solves are NaN, never garbage
     out = SensitivityMap(names, sweep_key, values, r, np.where(ev.ok[:, None], ev.y, np.nan),
                          S, ev.ok, Y=ev.Y, z=ev.z, params=pb, steps=np.asarray(ev.steps),
-                         reasons=_failure_reasons(model, sweep_key, values, ev.ok, ev.steps))
+                         reasons=_failure_reasons(model, ev.ok, reasons))
     if not check_fd:
         return out
     b, p = S.shape[0], len(names)

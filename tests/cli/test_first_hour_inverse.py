@@ -59,6 +59,8 @@ def runs(tmp_path_factory):
     run("fit_dense", ["fit", "microgravity-cell-1d", data, *SET, "--param", "rdiss_scale"])
     run("sensitivity", ["sensitivity", "microgravity-cell-1d", *SET, "--param", "rdiss_scale",
                         "--sweep", "flow.nu_mean=0.2:0.4:3"])
+    run("sensitivity_fail", ["sensitivity", "microgravity-cell-1d", *SET, "--param",
+                             "rdiss_scale", "--sweep", "flow.nu_mean=0.3:0.55:2"])
     return out
 
 
@@ -149,6 +151,25 @@ def test_sensitivity_flags_each_sweep_point(runs):
     assert header[:2] == ["nu_mean", "r_over_d"] and len(rows) == 48
     assert any(c.startswith("# units:") for c in comments)
     assert len(stdout.strip().splitlines()) == 1
+
+
+def test_sensitivity_says_why_a_sweep_point_failed(runs):
+    from gasgrain.solver import RESULTS
+
+    rc, stdout, err, out = runs["sensitivity_fail"]
+    assert rc == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["converged"] == [True, False] and s["validity"][1] is None
+    (failed,) = s["failed"]
+    assert failed["index"] == 1 and failed["value"] == 0.55
+    # the reason is the solver's outcome code (gasgrain.solver.RESULTS), not a guess
+    messages = [RESULTS[getattr(RESULTS, n)].rstrip(".") for n in
+                ("max_steps_reached", "nonfinite", "line_search_failed")]
+    assert any(failed["reason"].startswith(m) for m in messages), failed["reason"]
+    _, header, rows = _table(out / "sensitivity.csv")
+    bad = [r.split(",") for r in rows if r.startswith("0.55,")]
+    assert len(bad) == 16 and all(c == "" for r in bad for c in r[2:])
+    assert sum("did not converge" in ln for ln in err.splitlines()) == 1
 
 
 # --------------------------------------------------------------------------- inputs
