@@ -69,15 +69,13 @@ PROFILE_UNITS = {"r_over_d": "d", "nu": "-", "T_over_dU2": "dU^2", "sqrtT_over_d
 
 #: Built-in scenes that reach the packing limit at their defaults (``gasgrain solve`` exits 3
 #: unless ``--allow-packing``) -> why. Recorded from solving them at their defaults;
-#: tests/cli/test_first_hour_solve.py solves them and the unmarked 1D scenes to keep it true.
+#: tests/cli/test_first_hour_solve.py solves microgravity-cell-1d (and at nu_mean 0.3) and the
+#: unmarked microgravity-cell-dilute at their defaults to keep it true.
 PACKING_SCENES = {
-    "microgravity-cell-1d": (
-        "reaches packing at its default St 50 (nu 0.638 at the outer wall: the centripetal "
-        "pressure compresses the outer layer); exits 3 unless --allow-packing; try "
-        "microgravity-cell-dilute or --set flow.nu_mean=0.3"),
-    "microgravity-cell-gas": (
-        "reaches packing at its default St 50 like microgravity-cell-1d (nu 0.638 at the "
-        "outer wall); exits 3 unless --allow-packing"),
+    "microgravity-cell-1d": ("jammed at its defaults, nu 0.638 at the outer wall (packing "
+                             "limit 0.64); --set flow.nu_mean=0.3 is not"),
+    "microgravity-cell-gas": ("jammed at its defaults, nu 0.638 at the outer wall (packing "
+                              "limit 0.64); --set flow.nu_mean=0.3 is not"),
 }
 
 

@@ -262,16 +262,22 @@ def test_scenes_marks_the_packing_scenes(capsys):
     for name, line in lines.items():
         assert ("--allow-packing" in line) == (name in PACKING_SCENES), line
         if name in PACKING_SCENES:
-            assert "packing" in PACKING_SCENES[name] and "St 50" in line
+            assert "jammed" in PACKING_SCENES[name] and "packing limit" in line
 
 
-@pytest.mark.parametrize("name", ["microgravity-cell-1d", "microgravity-cell-dilute"])
-def test_packing_table_is_true_at_the_defaults(name):
-    """The listing's mark is a recorded fact: a marked scene reaches packing at its defaults
-    and an unmarked one (same compiled 1D program) does not."""
+@pytest.mark.parametrize("name, overrides", [
+    ("microgravity-cell-1d", []), ("microgravity-cell-dilute", []),
+    ("microgravity-cell-1d", ["flow.nu_mean=0.3"])])
+def test_packing_table_is_true_at_the_defaults(name, overrides):
+    """The listing's mark is a recorded fact: a marked scene reaches packing at its defaults,
+    an unmarked one does not, nor does the marked one at the nu_mean the mark suggests (one
+    compiled 1D program for all three)."""
     from gasgrain.scenes.couette import solve_scene
 
     enable_float64()
-    res = solve_scene(load_scene(name))
+    res = solve_scene(load_scene(name, overrides))
     assert res.converged
-    assert res.validity.packing_reached() == (name in PACKING_SCENES)
+    marked = name in PACKING_SCENES and not overrides
+    assert res.validity.packing_reached() == marked
+    if overrides:
+        assert "--set " + overrides[0] in PACKING_SCENES[name]
