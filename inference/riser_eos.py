@@ -84,7 +84,8 @@ class EOSData:
             bad = ~(np.isfinite(v) & (v > lo) & (v < hi))
             if bad.any():
                 i = int(np.argmax(bad))
-                raise ValueError(f"{name}[{i}]={v[i]} outside ({lo}, {hi})")
+                raise ValueError(f"row {i + 1}: {name}={v[i]:g} is outside the allowed "
+                                 f"range ({lo:g}, {hi:g})")
         rel = []
         for name, r in (("rel_eps", rel_eps), ("rel_theta", rel_theta), ("rel_P", rel_P)):
             r = np.broadcast_to(np.asarray(r, float), eps.shape).copy()

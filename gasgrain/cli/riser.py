@@ -95,7 +95,9 @@ def _load_eos_data(args, rho_s):
         kw = {k: cols[k] for k in ("rel_eps", "rel_theta", "rel_P") if k in cols}
         data = EOSData.from_arrays(cols["eps"], cols["theta"], cols["P"], **kw)
     except ValueError as exc:
-        raise UserError(f"--data {exc}") from None
+        text = str(exc)
+        where = "" if text.startswith(str(args.data)) else f"{args.data}: "
+        raise UserError(f"--data {where}{text}") from None
     with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
         y = data.P / (rho_s * data.eps * data.theta)
     bad = ~((y >= COMPRESSIBILITY_RANGE[0]) & (y <= COMPRESSIBILITY_RANGE[1]))
