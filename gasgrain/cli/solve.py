@@ -95,7 +95,8 @@ def add_parser(subparsers) -> None:
         "solve", help="solve the steady profile of a scene",
         description="Solve the steady radial profile of a Couette-cell scene and write "
                     "profile.csv, summary.json and profile.png (exit 2: bad scene, nothing "
-                    "written; exit 3: not converged, failure.json only).")
+                    "written; exit 3: not converged, or converged at the packing limit "
+                    "without --allow-packing: failure.json only).")
     q.add_argument("scene", metavar="SCENE",
                    help="a built-in scene name (see `gasgrain scenes`) or a TOML file")
     q.add_argument("--set", dest="overrides", action="append", default=[],

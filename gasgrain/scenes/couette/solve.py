@@ -401,7 +401,9 @@ class CouetteResult:
     tolerance); whether the state lies inside the theory is ``validity``
     (:class:`gasgrain.scenes.validity.Validity`; its ``block`` is ``summary["validity"]``,
     None when not converged). A state at the packing limit is a converged solution outside
-    the theory: ``validity.packing_reached()`` (the CLI exits 3 on it)."""
+    the theory: ``validity.packing_reached()`` (the CLI exits 3 on it). Properties of the
+    geometry outside the theory are notes, not violations: ``validity.notes``
+    (``summary["geometry_notes"]``)."""
 
     converged: bool
     profile: dict
