@@ -1,0 +1,228 @@
+"""Advice that works (issue 27, item 7): each kind of suggestion ``failure.json`` makes is
+applied, as the arguments it names, to the case that produced it, and must help: the new run
+converges below the packing limit (or, for ``--allow-packing``, writes the solution). And
+``gasgrain solve --start-from DIR``: a converged neighbour's state starts a solve that fails
+cold, takes fewer Newton steps than a cold start, and a state of another grid or other
+unknowns exits 2 before any solver is loaded.
+
+Every run goes through the command line in this process (``gasgrain.cli.main.main``), on 1D
+cells of 32 cells, so the compiled programs are shared by the whole module.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+import gasgrain.cli.solve as solve_cli
+from gasgrain.cli.main import main
+from gasgrain.scenes.diagnosis import ADVICE_KINDS
+
+SMALL = ("geometry.cells=32",)
+#: Suggestions of the issue's hard cases that did not help when applied as written.
+DROPPED = ("less dissipative", "refine", "converged neighbour")
+
+
+def _sets(items):
+    return [a for item in items for a in ("--set", item)]
+
+
+def _solve(capsys, scene, items, out, *extra):
+    rc = main(["solve", scene, *_sets(SMALL + tuple(items)), "--out", str(out), *extra])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return rc, err
+
+
+def _json(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+def _failure(capsys, tmp_path_factory, scene, items):
+    out = tmp_path_factory.mktemp("fail") / "out"
+    rc, err = _solve(capsys, scene, items, out)
+    assert rc == 3, err
+    assert sorted(p.name for p in out.iterdir()) == ["failure.json"]
+    return out, _json(out / "failure.json"), err
+
+
+def _check_advice_shape(fail):
+    advice = fail["advice"]
+    assert advice and fail["suggestions"] == [a["text"] for a in advice]
+    for a in advice:
+        assert a["kind"] in ADVICE_KINDS and a["checked"]
+        # a suggestion is arguments of the command, first in its text
+        head = (" ".join(a["args"]) if a["first_args"] is None
+                else "solve with " + " ".join(a["first_args"]))
+        assert a["text"].startswith(head)
+        assert not any(word in a["text"] for word in DROPPED)
+
+
+def _apply(capsys, tmp_path, scene, items, advice, name):
+    out = tmp_path / name
+    rc, err = _solve(capsys, scene, items, out, *advice["args"])
+    return rc, err, out
+
+
+@pytest.fixture(scope="module")
+def jammed(tmp_path_factory):
+    """The dense 1D cell at its defaults (St 50): converged at the packing limit."""
+    out = tmp_path_factory.mktemp("jammed") / "out"
+    assert main(["solve", "microgravity-cell-1d", *_sets(SMALL), "--out", str(out)]) == 3
+    return _json(out / "failure.json")
+
+
+@pytest.fixture(scope="module")
+def dilute_state(tmp_path_factory):
+    """The folder of a converged dilute cell (St 50), with its state.npz."""
+    out = tmp_path_factory.mktemp("state") / "dilute"
+    assert main(["solve", "microgravity-cell-dilute", *_sets(SMALL), "--out", str(out)]) == 0
+    assert (out / "state.npz").is_file()
+    return out
+
+
+def test_jammed_dense_cell_advice_helps(jammed, capsys, tmp_path):
+    """The dense 1D cell packs at St 50 (nu 0.638): raise St, lower nu_mean or write it."""
+    fail = jammed
+    assert fail["result"] == "packing_limit"
+    _check_advice_shape(fail)
+    kinds = [a["kind"] for a in fail["advice"]]
+    assert kinds == ["raise_stokes", "lower_nu_mean", "allow_packing"]
+    for a in fail["advice"]:
+        rc, err, out = _apply(capsys, tmp_path, "microgravity-cell-1d", (), a, a["kind"])
+        assert rc == 0, (a["text"], err)
+        summary = _json(out / "summary.json")
+        packed = summary["validity"]["criteria"]["packing"]["violated"]
+        if a["kind"] == "allow_packing":
+            assert packed and "gasgrain: warning: packing" in err
+        else:
+            assert not packed
+            key, value = a["args"][1].split("=")
+            new = float(value)
+            # in the direction that un-jams: more gas-free (larger St) or fewer grains
+            assert new > 50.0 if key == "flow.stokes" else new < 0.40
+            assert summary["scene"]["flow"][key.split(".")[1]] == new
+
+
+def test_turning_point_of_the_dilute_cell_advice_helps(capsys, tmp_path, tmp_path_factory):
+    """The dilute cell at St 10: the Stokes continuation turns back near St 11.5; the advice
+    is an St above the last one it reached, or the gas momentum equation (which the issue
+    found to diverge where it was given without a trial)."""
+    _, fail, _ = _failure(capsys, tmp_path_factory, "microgravity-cell-dilute",
+                          ("flow.stokes=10",))
+    _check_advice_shape(fail)
+    kinds = [a["kind"] for a in fail["advice"]]
+    assert kinds[0] == "raise_stokes" and set(kinds) <= {"raise_stokes", "gas_momentum"}
+    reached = fail["stokes_continuation"]["converged"][-1]
+    for a in fail["advice"]:
+        rc, err, out = _apply(capsys, tmp_path, "microgravity-cell-dilute",
+                              ("flow.stokes=10",), a, a["kind"])
+        assert rc == 0, (a["text"], err)
+        summary = _json(out / "summary.json")
+        assert not summary["validity"]["criteria"]["packing"]["violated"]
+        if a["kind"] == "raise_stokes":
+            assert float(a["args"][1].split("=")[1]) >= reached > 10.0
+
+
+def test_start_from_a_neighbour_where_the_cold_start_fails(capsys, tmp_path, tmp_path_factory):
+    """The dry cell at e = 0.6 fails cold (the residual blows up); the advice is to solve the
+    built-in e = 0.95 first and start from it, which converges."""
+    items = ("material.e=0.6",)
+    fail_out, fail, _ = _failure(capsys, tmp_path_factory, "microgravity-cell-dry", items)
+    assert fail["mode"] in ("nonfinite", "line_search", "bounds", "step_budget")
+    _check_advice_shape(fail)
+    (a,) = fail["advice"]
+    assert a["kind"] == "start_from" and "--start-from" in a["args"]
+    first = a["first_args"]
+    assert first[first.index("--out") + 1] == f"{fail_out}-start"
+    rc, err = _solve(capsys, "microgravity-cell-dry", items, first[-1], *first[:-2])
+    assert rc == 0, err
+    assert (Path(first[-1]) / "state.npz").is_file()
+    rc, err, out = _apply(capsys, tmp_path, "microgravity-cell-dry", items, a, "warm")
+    assert rc == 0, (a["text"], err)
+    summary = _json(out / "summary.json")
+    assert summary["scene"]["material"]["e"] == 0.6
+    assert summary["initial_guess"]["guess"] == "given"
+    assert "start_failed" not in summary["initial_guess"]
+    assert summary["start_from"] == first[-1]
+
+
+def test_start_from_takes_fewer_newton_steps(capsys, tmp_path):
+    """A warm start from the converged St = 20 dilute cell solves St = 25 in fewer Newton
+    steps than the cold start (both from summary.json)."""
+    assert _solve(capsys, "microgravity-cell-dilute", ("flow.stokes=20",), tmp_path / "a")[0] == 0
+    rc, _ = _solve(capsys, "microgravity-cell-dilute", ("flow.stokes=25",), tmp_path / "cold")
+    assert rc == 0
+    rc, _ = _solve(capsys, "microgravity-cell-dilute", ("flow.stokes=25",), tmp_path / "warm",
+                   "--start-from", str(tmp_path / "a"))
+    assert rc == 0
+    cold = _json(tmp_path / "cold" / "summary.json")
+    warm = _json(tmp_path / "warm" / "summary.json")
+    assert warm["initial_guess"]["guess"] == "given"
+    assert 0 < warm["newton_iterations"] < cold["newton_iterations"]
+    # the same root: the profiles agree to the solver's tolerance
+    cols = [ln for ln in (tmp_path / "cold" / "profile.csv").read_text().splitlines()
+            if not ln.startswith("#")]
+    wols = [ln for ln in (tmp_path / "warm" / "profile.csv").read_text().splitlines()
+            if not ln.startswith("#")]
+    assert cols[0] == wols[0] and len(cols) == len(wols) == 33
+    for c, w in zip(cols[1:], wols[1:]):
+        assert [float(x) for x in c.split(",")] == pytest.approx(
+            [float(x) for x in w.split(",")], rel=1e-6, abs=1e-9)
+
+
+@pytest.mark.parametrize("items, key", [
+    (("geometry.cells=16",), "geometry.cells"),
+    (("effects.gas_momentum=true",), "effects.gas_momentum"),
+    (("geometry.dimensions=2", "geometry.cells_z=6"), "geometry.dimensions"),
+    (("geometry.stretch=0.5",), "geometry.stretch"),
+])
+def test_start_from_another_grid_exits_2_before_any_solve(capsys, tmp_path, monkeypatch,
+                                                          dilute_state, items, key):
+    """A state of another grid or other unknowns exits 2 with one line naming the key, and
+    the solver is never loaded (so nothing is compiled)."""
+    state_dir = dilute_state
+
+    def no_solver():
+        raise AssertionError("the solver was loaded")
+
+    monkeypatch.setattr(solve_cli, "_load_solver", no_solver)
+    out = tmp_path / "o"
+    rc, err = _solve(capsys, "microgravity-cell-dilute", items, out, "--start-from",
+                     str(state_dir))
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("gasgrain: error: --start-from")
+    assert key in lines[0] and not out.exists()
+
+
+def test_start_from_a_folder_without_a_state_exits_2(capsys, tmp_path, monkeypatch):
+    def no_solver():
+        raise AssertionError("the solver was loaded")
+
+    monkeypatch.setattr(solve_cli, "_load_solver", no_solver)
+    rc, err = _solve(capsys, "microgravity-cell-dilute", (), tmp_path / "o", "--start-from",
+                     str(tmp_path))
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "state.npz" in err
+
+
+def test_carnahan_starling_cell_advice(capsys, tmp_path, tmp_path_factory):
+    """Carnahan-Starling's g0 stays finite at packing: at nu_mean 0.3 the cell packs with it
+    and Torquato's g0 is advised (and un-jams it); at nu_mean 0.4 the Torquato cell packs
+    too (nu 0.638), so it is not advised there (the issue's finding)."""
+    cs = ("material.g0=carnahan_starling",)
+    _, fail, _ = _failure(capsys, tmp_path_factory, "microgravity-cell-1d",
+                          cs + ("flow.nu_mean=0.3",))
+    _check_advice_shape(fail)
+    (a,) = [a for a in fail["advice"] if a["kind"] == "g0_torquato"]
+    rc, err, out = _apply(capsys, tmp_path, "microgravity-cell-1d", cs + ("flow.nu_mean=0.3",),
+                          a, "torquato")
+    assert rc == 0, err
+    summary = _json(out / "summary.json")
+    assert summary["scene"]["material"]["g0"] == "torquato"
+    assert not summary["validity"]["criteria"]["packing"]["violated"]
+    _, dense, _ = _failure(capsys, tmp_path_factory, "microgravity-cell-1d", cs)
+    _check_advice_shape(dense)
+    assert "g0_torquato" not in [a["kind"] for a in dense["advice"]]
+    assert dense["advice"][-1]["kind"] == "allow_packing"
