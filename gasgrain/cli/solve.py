@@ -364,6 +364,9 @@ def run_solve(args) -> int:
             advice = _advice(args, scene, result, out)
             failure.update(suggestions=[a.text for a in advice],
                            advice=[a.to_dict() for a in advice])
+            if isinstance(failure.get("diagnosis"), dict):
+                failure["diagnosis"] = {**failure["diagnosis"],
+                                        "suggestions": failure["suggestions"]}
         with OutputStage(out) as st:
             st.write_json("failure.json", {**failure, "summary": summary})
         _remove_stale(out, st.names)

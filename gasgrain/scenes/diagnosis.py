@@ -427,8 +427,8 @@ def search_advice(case: AdviceCase, trial) -> list[Advice]:
             st = _round_sig(base * f, 2, up=True)
             t = run([f"flow.stokes={st:g}"])
             if good(t):
-                why = (f"the Stokes continuation turns back below St ~ {case.fold_stokes:.3g}"
-                       f" (no steady state on its branch below); St = {st:g} {found(t)}"
+                why = (f"no steady state on the branch continued from the dry cell below "
+                       f"St ~ {case.fold_stokes:.3g} (a turning point); St = {st:g} {found(t)}"
                        if fold else f"St = {st:g} {found(t)}")
                 advice.append(Advice("raise_stokes", why, (f"flow.stokes={st:g}",)))
                 break

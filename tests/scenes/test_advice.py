@@ -226,3 +226,19 @@ def test_carnahan_starling_cell_advice(capsys, tmp_path, tmp_path_factory):
     _check_advice_shape(dense)
     assert "g0_torquato" not in [a["kind"] for a in dense["advice"]]
     assert dense["advice"][-1]["kind"] == "allow_packing"
+
+
+def test_step_budget_advice_raises_max_steps(capsys, tmp_path, tmp_path_factory):
+    """nu_mean 0.3 with 12 Newton steps: the residual is still falling geometrically when
+    the budget runs out; the advised budget (more than 12) converges."""
+    items = ("flow.nu_mean=0.3", "numerics.max_steps=12")
+    _, fail, _ = _failure(capsys, tmp_path_factory, "microgravity-cell-1d", items)
+    assert fail["mode"] == "step_budget"
+    _check_advice_shape(fail)
+    (a,) = [a for a in fail["advice"] if a["kind"] == "max_steps"]
+    assert int(a["args"][1].split("=")[1]) > 12
+    rc, err, out = _apply(capsys, tmp_path, "microgravity-cell-1d", items, a, "steps")
+    assert rc == 0, err
+    summary = _json(out / "summary.json")
+    assert summary["newton_iterations"] > 12
+    assert not summary["validity"]["criteria"]["packing"]["violated"]
