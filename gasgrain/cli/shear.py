@@ -29,6 +29,10 @@ DEFAULT_STOKES = tuple(float(s) for s in np.logspace(0.0, 4.0, 17)) + (math.inf,
 CSV_COLUMNS = ("nu", "e", "friction", "rdiss_scale", "stokes", "T_over_dgamma2",
                "viscous_over_collisional")
 
+#: Largest finite shear Stokes number: beyond it Phi_v/Gamma_c < 1e-10 at every nu, the dry
+#: limit to 10 digits (``inf`` is the dry limit itself).
+MAX_FINITE_STOKES = 1e12
+
 # Closure option names (KineticTheory keywords); the radial list follows the catalogue.
 _RADIAL = ("carnahan_starling", "bagnold", "lun_savage", "ma_ahmadi", "torquato")
 _TRANSPORT = ("jenkins_richman", "lun", "gidaspow")
@@ -109,6 +113,10 @@ def _validate(args, kt):
     stokes = list(DEFAULT_STOKES) if args.stokes is None else list(args.stokes)
     for st in stokes:
         _check("--stokes", "flow.stokes", st)  # the range of a Stokes number (tau_s gamma_dot)
+        if math.isfinite(st) and st > MAX_FINITE_STOKES:
+            raise UserError(f"--stokes={st:g}: a finite St above {MAX_FINITE_STOKES:g} is dry "
+                            "to 10 digits (Phi_v/Gamma_c below 1e-10); give inf for the dry "
+                            "limit")
     return np.asarray(args.nu, dtype=float), np.asarray(stokes, dtype=float), e_eff
 
 
@@ -131,10 +139,12 @@ def _plot(path, nus, stokes, t, t_dry, st_star, t_star):
     from matplotlib.lines import Line2D
 
     fin = np.isfinite(stokes)
-    fig, ax = plt.subplots(figsize=(6.8, 4.8))
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
     if not fin.any():  # dry only: the dry limit against nu
+        t_dry = np.where(np.isfinite(t_dry) & (t_dry > 0), t_dry, np.nan)
         ax.plot(nus, t_dry, marker="o")
-        ax.set_yscale("log")
+        if np.isfinite(t_dry).any():
+            ax.set_yscale("log")
         ax.set_xlabel("solid volume fraction ν (-)")
         ax.set_ylabel("dry granular temperature T/(d γ̇)² (-)")
         ax.set_title("Homogeneous simple shear, dry limit J/(15(1 - e_eff))", fontsize=9)
@@ -145,6 +155,7 @@ def _plot(path, nus, stokes, t, t_dry, st_star, t_star):
     lo, hi = stokes[fin].min(), stokes[fin].max()
     stars = 0
     dashed = False
+    t = np.where(np.isfinite(t) & (t > 0), t, np.nan)  # log axes: only positive values
     for i, nu in enumerate(nus):
         (line,) = ax.plot(stokes[fin], t[i, fin], marker=".", label=f"ν = {nu:g}")
         if np.isfinite(t_dry[i]):
@@ -164,15 +175,18 @@ def _plot(path, nus, stokes, t, t_dry, st_star, t_star):
                               markeredgecolor="k", markeredgewidth=0.8))
         labels.append("St*: viscous = collisional dissipation")
     ax.set_xscale("log")
-    ax.set_yscale("log")
+    ax.set_xlim(lo / 1.5, hi * 1.5)  # the swept St, whether or not any T could be drawn
+    if np.isfinite(t).any() or dashed:
+        ax.set_yscale("log")
     ax.set_xlabel(_ST_LABEL)
     ax.set_ylabel(_T_LABEL)
     ax.set_title("Homogeneous simple shear" + ("" if stars == len(nus) else
                  f" (St* outside the swept St for {len(nus) - stars} of {len(nus)} ν)"),
                  fontsize=9)
-    ax.legend(handles, labels, fontsize=7, loc="lower right")
+    ax.legend(handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0),
+              borderaxespad=0.0)  # outside the axes: it covers no curve and no star
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -210,6 +224,9 @@ def run(args) -> int:
         st_star, ok_star = np.full_like(st_star, np.inf), np.ones_like(ok_star)
         t_star = np.full_like(t_star, np.nan)
 
+    # a converged steady temperature is positive and finite (except elastic and dry, where
+    # T grows without bound); anything else (an underflow at extreme inputs) counts as failed
+    ok = ok & ((np.isfinite(t) & (t > 0)) | (np.isinf(t) & np.isinf(grid_st)))
     lines = [f"{'nu':>6} {'e':>5} {'friction':>8} {'rdiss':>6} {'St':>10} "
              f"{'T/(d g)^2':>12} {'Phi_v/Gam_c':>12}"]
     for i, nu in enumerate(nus):

@@ -273,6 +273,23 @@ def test_rdf_extreme_sizes_are_input_errors(tmp_path, extra, needles):
     assert_one_line(rc, err, 2, *needles)
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_shear_extreme_inputs_exit_cleanly(tmp_path):
+    """A finite St beyond 1e12 is an input error (dry to 10 digits: give inf); an extreme
+    R_diss scale whose temperature underflows to 0 is a failed solve (exit 3), drawn without
+    a numpy or matplotlib error."""
+    rc, _, err = run_main(["shear", "--nu", "0.3", "--stokes", "1e13", "--out", tmp_path / "a"])
+    assert_one_line(rc, err, 2, "--stokes", "1e+12", "inf")
+    out = tmp_path / "b"
+    rc, _, err = run_main(["shear", "--nu", "0.3", "--rdiss-scale", "1e300", "--stokes", "10",
+                           "inf", "--out", out])
+    assert_one_line(rc, err, 3, "1 simple-shear solve(s) did not converge")
+    assert (out / "shear.png").stat().st_size > 0
+    rows = [ln.split(",") for ln in (out / "shear.csv").read_text().splitlines()
+            if not ln.startswith("#")][1:]
+    assert [r[4] for r in rows] == ["10", "inf"]
+
+
 # --------------------------------------------------------------------------- before any work
 _PROBE = r"""
 import contextlib, io, json, sys
