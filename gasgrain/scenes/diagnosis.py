@@ -7,10 +7,11 @@ bounds; no JAX, no model. The Couette scenes (1D and 2D) call :func:`diagnose` t
 
 - the **failure mode** comes from the solver's outcome, not from the state: ``nonfinite``
   (the residual or the Newton direction overflowed, or an accepted step raised the residual
-  by more than ``BLOWUP_FACTOR``: the iterate is then finite but meaningless), ``line_search`` (no acceptable step:
-  Newton is lost, more steps will not help), ``step_budget`` (the step limit was reached; the
-  history says whether it was still converging or had stalled), and ``bounds`` (the last finite
-  iterate left the physical domain, e.g. nu >= 1 or T <= 0 — not a diagnosis of the flow);
+  by more than ``BLOWUP_FACTOR``: the iterate is then finite but meaningless),
+  ``line_search`` (no acceptable step: Newton is lost, more steps will not help),
+  ``step_budget`` (the step limit was reached; the history says whether it was still
+  converging or had stalled), and ``bounds`` (the last finite iterate left the physical
+  domain, e.g. nu >= 1 or T <= 0 — not a diagnosis of the flow);
 - the **physical reading** (``jammed``: nu close to random close packing with T collapsing,
   where kinetic theory has no steady collisional state) is offered only when the judged iterate
   is finite, inside the domain, and the solver did not overflow on the way;
@@ -26,10 +27,10 @@ options (``--allow-packing``, ``--start-from DIR``), and, for a warm start, the 
 the neighbour first. :func:`search_advice` builds the advice of one failed or jammed solve by
 trying each candidate with a caller's ``trial`` function (a solve of the scene with the
 ``--set`` items added; :func:`gasgrain.scenes.couette.advice.advise` supplies it) and keeps
-only those that converge to a state below the packing limit (``--allow-packing`` and
-``--set numerics.max_steps=N`` excepted: the one writes the solution by definition, the
-other is kept from the record when the caller does not let it compile a new solver). The
-kinds (:data:`ADVICE_KINDS`) and the failures that produce them:
+only those that converge to a state below the packing limit (``--allow-packing`` writes
+the solution by definition; ``numerics.max_steps`` needs only to converge, and is given
+untried, ``checked`` false, where the caller does not let trials compile another solver).
+The kinds (:data:`ADVICE_KINDS`) and the failures that produce them:
 
 - ``raise_stokes`` (a jammed solution; a turning point of the Stokes continuation):
   ``--set flow.stokes=X``, the first value of a ladder above the case's St (or above the last
@@ -47,7 +48,7 @@ kinds (:data:`ADVICE_KINDS`) and the failures that produce them:
 - ``allow_packing`` (a jammed solution): ``--allow-packing``.
 
 Suggestions that did not survive a test of this kind are not made: "make the walls less
-dissipative" (the dense cell's nu stays 0.638 with elastic, frictionless bumps), "refine
+dissipative" (the dense cell's nu stays 0.639 with bumps.e = 0.95 and bumps.mu = 0), "refine
 geometry.cells" (neither the turning point of the dilute cell nor the failing dry cell at
 e = 0.6 moves with 2x the cells) and a bare "continue from a converged neighbour" (now
 ``start_from``, with the neighbour named).
@@ -262,8 +263,8 @@ def diagnose(
         s = []
     return Diagnosis(mode=mode, message=message, suggestions=s, trend=trend, steps=int(steps),
                      max_steps=int(max_steps), residual_history=hist,
-                     first_nonfinite_step=first_bad, blowup_step=blown, jammed=jammed, jam_location=where,
-                     notes=notes)
+                     first_nonfinite_step=first_bad, blowup_step=blown, jammed=jammed,
+                     jam_location=where, notes=notes)
 
 
 def steps_needed(history: Sequence[float], tol: float | None, max_steps: int) -> int:
