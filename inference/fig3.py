@@ -28,7 +28,8 @@ case (base, :math:`(1\pm\delta)R_{diss}`) gets the validity block ``gasgrain sol
 for a solution (:func:`inference.forward.state_validity`): :attr:`Fig3Case.validity` is the
 base state's block, :attr:`Fig3Case.resolved_validity` those of the two re-solves, and
 :attr:`Fig3Case.at_packing_limit` says whether any of the three reaches the packing limit (a
-jammed layer, where the relative variation is not a prediction).
+jammed layer, where the relative variation is not a prediction), and
+:attr:`Fig3Case.base_at_packing_limit` whether the base state does.
 """
 
 from __future__ import annotations
@@ -76,6 +77,11 @@ class Fig3Case:
         return bool(self.packing_states)
 
     @property
+    def base_at_packing_limit(self) -> bool:
+        """True when the base state itself reaches the packing limit."""
+        return "base" in self.packing_states
+
+    @property
     def packing_r_intervals(self) -> list:
         """r/d intervals where the packing criterion is violated, over the three states."""
         blocks = [self.validity, *self.resolved_validity.values()]
@@ -114,6 +120,7 @@ class Fig3Case:
                                                                     1e-300),
             sensitivity_range=[float(self.sensitivity.min()), float(self.sensitivity.max())],
             at_packing_limit=self.at_packing_limit, packing_states=self.packing_states,
+            base_at_packing_limit=self.base_at_packing_limit,
             validity=self.validity,
             resolved_validity={k: v for k, v in self.resolved_validity.items()},
         )

@@ -36,10 +36,13 @@ grid with ``--set geometry.cells=32 --set geometry.cells_z=8``); ``--dimensions 
 radial-only cell (default scene ``microgravity-cell-1d``) for comparison; with ``--scene`` and
 ``--dimensions`` both given, ``geometry.dimensions`` is set before the ``--set`` overrides.
 Each of the three states of a case (base, (1 ± delta) R_diss) gets its validity block. A
-state at the packing limit is refused as ``gasgrain solve`` refuses it: exit 3, only
+base state at the packing limit is refused as ``gasgrain solve`` refuses it: exit 3, only
 ``failure.json`` (diagnosis, suggestions, the summary with every block); ``--allow-packing``
-writes the figure anyway, the jammed case dashed and flagged. The dense 1D case (nu_mean 0.40)
-jams against the outer wall, so ``--dimensions 1`` needs ``--nu 0.05`` or ``--allow-packing``.
+writes the figure anyway. A re-solved state at the packing limit is the response being
+measured reaching the limit: it is flagged (one warning line, ``at_packing_limit`` and
+``packing_states`` in summary.json), not refused. A flagged case is drawn dashed with its
+jammed layer shaded. The dense 1D case (nu_mean 0.40) jams in its base state against the
+outer wall, so ``--dimensions 1`` needs ``--nu 0.05`` or ``--allow-packing``.
 Writes ``fig3.png`` (the radius of the largest response marked), ``fig3.csv`` (columns
 ``nu_mean, r_over_d, sqrtT_over_dU, resolved_plus, resolved_minus, first_order_plus,
 first_order_minus`` after ``#`` lines with units) and ``summary.json`` (per case: largest
@@ -260,25 +263,17 @@ def _nu_label(nu) -> str:
 
 
 def _fig3_packing_failure(scene, cases, summary) -> tuple[dict, str]:
-    """``failure.json`` contents and the one-line message of a run whose states jam."""
-    jammed = [c for c in cases if c.at_packing_limit]
+    """``failure.json`` contents and the one-line message of a run whose base states jam."""
+    jammed = [c for c in cases if c.base_at_packing_limit]
     parts = []
     for c in jammed:
-        blocks = {"base": c.validity, **c.resolved_validity}
-        e = max((blocks[k]["criteria"]["packing"] for k in c.packing_states),
-                key=lambda e: e["worst"])
-        r = (e.get("where") or {}).get("r_over_d")
-        where = f" at r/d {r[0]:.4g}-{r[1]:.4g}" if r else ""
-        states = ", ".join({"base": "base R_diss", "plus": f"R_diss x {1 + c.delta:g}",
-                            "minus": f"R_diss x {1 - c.delta:g}"}[k] for k in c.packing_states)
-        parts.append(f"{_nu_label(c.nu_mean)}: nu reaches {e['worst']:.3f}{where} ({states})")
-    limit = next(b["packing_limit"] for c in jammed
-                 for b in (c.validity, *c.resolved_validity.values()) if b)
-    fine = [c.nu_mean for c in cases if not c.at_packing_limit]
-    diagnosis = (f"the solid fraction reaches the packing limit {limit:g} of g0 = "
+        parts.append(f"{_nu_label(c.nu_mean)}: nu reaches {_packing_where(c, 'base')}")
+    limit = jammed[0].validity["packing_limit"]
+    fine = [c.nu_mean for c in cases if not c.base_at_packing_limit]
+    diagnosis = (f"the base state reaches the packing limit {limit:g} of g0 = "
                  f"{scene.material.g0} in {len(jammed)} of {len(cases)} cases ("
                  + "; ".join(parts) + "): a jammed layer has no collisional steady state, so "
-                 "its relative variation is not a prediction")
+                 "the profile and its relative variation are not a prediction")
     suggestions = []
     if fine:
         suggestions.append("keep the cases that do not jam: "
@@ -288,16 +283,28 @@ def _fig3_packing_failure(scene, cases, summary) -> tuple[dict, str]:
     suggestions.append("--allow-packing writes the figure anyway, with the jammed states "
                        "recorded in summary.json and drawn dashed")
     failure = dict(result="packing_limit", diagnosis=diagnosis, suggestions=suggestions,
-                   at_packing_limit=[c.nu_mean for c in jammed], summary=summary)
+                   base_at_packing_limit=[c.nu_mean for c in jammed], summary=summary)
     message = f"fig3: {diagnosis}; try: {suggestions[0]}, or --allow-packing"
     return failure, message
 
 
+_STATE_NAMES = {"base": "the base state", "plus": "the re-solve at R_diss x (1 + delta)",
+                "minus": "the re-solve at R_diss x (1 - delta)"}
+
+
+def _packing_where(c, state) -> str:
+    """``0.639 at r/d 112.9-114`` for one state of a case at the packing limit."""
+    blocks = {"base": c.validity, **c.resolved_validity}
+    e = blocks[state]["criteria"]["packing"]
+    r = (e.get("where") or {}).get("r_over_d")
+    return f"{e['worst']:.3f}" + (f" at r/d {r[0]:.4g}-{r[1]:.4g}" if r else "")
+
+
 def run_fig3(args) -> int:
     """Validate everything (exit 2, nothing compiled, no files), run
-    :func:`inference.fig3.fig3_cases` with the validity of every state; a state at the
-    packing limit exits 3 with ``failure.json`` unless ``--allow-packing``; else write
-    fig3.csv, fig3.png and summary.json."""
+    :func:`inference.fig3.fig3_cases` with the validity of every state; a base state at
+    the packing limit exits 3 with ``failure.json`` unless ``--allow-packing``; else write
+    fig3.csv, fig3.png and summary.json, a jammed state flagged and drawn dashed."""
     scene, nus, out = _fig3_scene(args)
 
     from .. import enable_float64
@@ -329,6 +336,7 @@ def run_fig3(args) -> int:
         quantity=f"relative variation of {depth}sqrt(T)/dU when R_diss -> (1 +- delta) R_diss",
         allow_packing=bool(args.allow_packing),
         at_packing_limit=[c.nu_mean for c in cases if c.at_packing_limit],
+        base_at_packing_limit=[c.nu_mean for c in cases if c.base_at_packing_limit],
         geometry_notes=report["notes"], warnings=report["warnings"],
         violations_by_criterion=report["counts"],
         cases=[c.summary() for c in cases],
@@ -336,7 +344,7 @@ def run_fig3(args) -> int:
     log = WarningLog()
     for line in report["notes"]:
         log.note(line)
-    if summary["at_packing_limit"] and not args.allow_packing:
+    if summary["base_at_packing_limit"] and not args.allow_packing:
         failure, message = _fig3_packing_failure(scene, cases, summary)
         with OutputStage(out) as st:
             st.write_json("failure.json", failure)
@@ -346,10 +354,12 @@ def run_fig3(args) -> int:
     for line in report["warnings"]:
         log.warn(line)
     for c in cases:
-        if c.at_packing_limit and c.packing_states != ["base"]:
-            log.warn(f"fig3: {_nu_label(c.nu_mean)}: the re-solved state(s) "
-                     f"{', '.join(k for k in c.packing_states if k != 'base')} reach the "
-                     "packing limit (--allow-packing: drawn dashed)")
+        for k in c.packing_states:
+            if k != "base":
+                log.warn(f"fig3: {_nu_label(c.nu_mean)}: {_STATE_NAMES[k]} reaches the packing "
+                         f"limit (nu {_packing_where(c, k)}): its relative variation is not a "
+                         "prediction there; flagged and drawn dashed in fig3.png (fig3 refuses "
+                         "a jammed base state unless --allow-packing)")
     cols = [(name, np.concatenate([np.asarray(v, float) for v in values])) for name, values in (
         ("nu_mean", [np.full(c.y.shape, c.nu_mean) for c in cases]),
         ("r_over_d", [c.r_over_d for c in cases]), ("sqrtT_over_dU", [c.y for c in cases]),

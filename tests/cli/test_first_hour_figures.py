@@ -246,7 +246,8 @@ def test_fig3_records_validity_per_case(fig3_allowed):
             jammed.append(c["nu_mean"])
     assert s["at_packing_limit"] == jammed
     # the dense 1D cell jams against the outer wall (why `solve microgravity-cell-1d` exits 3)
-    assert jammed == [0.4]
+    assert jammed == [0.4] and "base" in s["cases"][1]["packing_states"]
+    assert s["base_at_packing_limit"] == [0.4]
     assert s["allow_packing"] is True
     assert len(_lines(r.stderr, "gasgrain: note:")) == 1
     packing = [w for w in _lines(r.stderr, "gasgrain: warning:") if "packing" in w]
@@ -257,8 +258,8 @@ def test_fig3_records_validity_per_case(fig3_allowed):
 
 
 def test_fig3_refuses_a_jammed_state_and_its_advice_works(fig3_allowed, tmp_path):
-    """Without --allow-packing: exit 3, failure.json only (an earlier run's files removed),
-    one line naming --allow-packing; the suggestion to keep the cases that do not jam
+    """Without --allow-packing a jammed base state exits 3, failure.json only (an earlier
+    run's files removed), one line naming --allow-packing; the suggestion to keep the cases that do not jam
     (--nu 0.05) then runs (exit 0)."""
     assert fig3_allowed.rc == 0, fig3_allowed.stderr
     out = tmp_path / "out"
@@ -273,7 +274,7 @@ def test_fig3_refuses_a_jammed_state_and_its_advice_works(fig3_allowed, tmp_path
     assert "--allow-packing" in lines[-1] and "nu_mean 0.4" in lines[-1]
     assert sorted(p.name for p in out.iterdir()) == ["failure.json"]
     f = json.loads((out / "failure.json").read_text())
-    assert f["result"] == "packing_limit" and f["at_packing_limit"] == [0.4]
+    assert f["result"] == "packing_limit" and f["base_at_packing_limit"] == [0.4]
     assert [c["at_packing_limit"] for c in f["summary"]["cases"]] == [False, True]
     assert any("--nu 0.05" in s for s in f["suggestions"])
     rc, stdout, stderr = _run("figure", "fig3", "--dimensions", "1", *SMALL_1D, "--nu", "0.05",

@@ -58,12 +58,13 @@ def test_location_of_the_largest_response(cases):
 def test_cli_fig3_defaults_to_the_2d_cell(cases, tmp_path, capsys):
     out = tmp_path / "fig3"
     sets = [a for kv in GRID for a in ("--set", kv)]
-    # at nu_mean 0.40 a re-solved state of this coarse cell reaches the packing limit, which
-    # fig3 refuses without --allow-packing (tests/cli/test_first_hour_figures.py)
-    rc = main(["figure", "fig3", *sets, "--delta", "0.1", "--allow-packing", "--out", str(out)])
+    rc = main(["figure", "fig3", *sets, "--delta", "0.1", "--out", str(out)])
     assert rc == 0, capsys.readouterr().err
     s = json.loads((out / "summary.json").read_text())
+    # validity of every state; a re-solved state at the packing limit is flagged (the base
+    # states do not jam here: a jammed base state exits 3 without --allow-packing)
     assert [c["validity"] is not None for c in s["cases"]] == [True, True]
+    assert s["base_at_packing_limit"] == []
     assert s["at_packing_limit"] == [c["nu_mean"] for c in s["cases"] if c["packing_states"]]
     assert s["scene"] == "microgravity-cell" and s["dimensions"] == 2 and s["cells_z"] == 6
     assert s["stokes"] == 50.0
