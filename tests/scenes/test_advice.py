@@ -242,3 +242,82 @@ def test_step_budget_advice_raises_max_steps(capsys, tmp_path, tmp_path_factory)
     summary = _json(out / "summary.json")
     assert summary["newton_iterations"] > 12
     assert not summary["validity"]["criteria"]["packing"]["violated"]
+
+
+# ---------------------------------------------------------------- the search, without solves
+from gasgrain.scenes.diagnosis import AdviceCase, Trial, search_advice  # noqa: E402
+
+
+def _case(**kw):
+    base = dict(mode="packing", stokes=50.0, nu_mean=0.4, g0="torquato", dry=False,
+                gas_momentum=False, packing_limit=0.64)
+    return AdviceCase(**{**base, **kw})
+
+
+def test_search_gives_only_what_its_trials_confirm():
+    """A made-up cell that un-jams only at St >= 100 and never by nu_mean: the advice is the
+    first ladder value at or above 100 (2 x 50) and --allow-packing, nothing else."""
+    tried = []
+
+    def trial(items, start):
+        tried.append(items)
+        key, _, value = items[0].partition("=")
+        ok = key == "flow.stokes" and float(value) >= 100
+        return Trial(ok=True, packing=not ok, nu_max=0.63 if ok else 0.638, steps=9)
+
+    advice = search_advice(_case(), trial)
+    assert [a.kind for a in advice] == ["raise_stokes", "allow_packing"]
+    assert advice[0].args() == ["--set", "flow.stokes=100"]
+    assert ["flow.stokes=63"] in tried and ["flow.stokes=75"] in tried  # 1.25x, 1.5x first
+    assert all(float(i[0].split("=")[1]) < 0.4 for i in tried if "nu_mean" in i[0])
+    # a budget of 2 trials reaches neither 100 nor a nu_mean: only the flag is left
+    tried.clear()
+    assert [a.kind for a in search_advice(_case(max_trials=2), trial)] == ["allow_packing"]
+    assert len(tried) == 2
+
+
+def test_search_at_a_turning_point():
+    """Above the last St reached (11.5) the first value that converges is 12 (rounded up);
+    the gas momentum trial fails here, so it is not given; a dry cell gets no St advice."""
+    def trial(items, start):
+        key, _, value = items[0].partition("=")
+        return Trial(ok=key == "flow.stokes" and float(value) >= 11.5, nu_max=0.07, steps=9)
+
+    case = _case(mode="nonfinite", stokes=10.0, nu_mean=0.05, fold_stokes=11.5)
+    advice = search_advice(case, trial)
+    assert [(a.kind, a.set) for a in advice] == [("raise_stokes", ("flow.stokes=12",))]
+    assert search_advice(_case(mode="nonfinite", stokes=10.0, fold_stokes=11.5, dry=True),
+                         trial) == []
+
+
+def test_search_for_a_neighbour_to_start_from():
+    """The base scene does not converge cold here, the halfway point does, and the scene
+    converges from its state: the advice solves the halfway point first."""
+    def trial(items, start):
+        if start is not None:
+            return Trial(ok=start == "half", steps=5)
+        return Trial(ok=items == ["material.e=0.775"], nu_max=0.6, steps=20,
+                     state="half" if items == ["material.e=0.775"] else None)
+
+    case = _case(mode="nonfinite", neighbours=(("material.e=0.95",), ("material.e=0.775",)),
+                 start_dir="out-start")
+    (a,) = search_advice(case, trial)
+    assert a.kind == "start_from" and a.first == ("material.e=0.775",)
+    assert a.first_args() == ["--set", "material.e=0.775", "--out", "out-start"]
+    assert a.args() == ["--start-from", "out-start"]
+    assert a.text.startswith("solve with --set material.e=0.775 --out out-start first")
+
+
+def test_neighbour_items_take_the_parameters_back_to_the_base():
+    from gasgrain.scenes import load_scene
+    from gasgrain.scenes.couette.advice import neighbour_items
+
+    base = load_scene("microgravity-cell-dry", list(SMALL))
+    scene = load_scene("microgravity-cell-dry", [*SMALL, "material.e=0.6", "bumps.mu=0.3"])
+    full, half = neighbour_items(scene, base)
+    assert set(full) == {"material.e=0.95", "bumps.mu=0.1"}
+    assert set(half) == {"material.e=0.775", "bumps.mu=0.2"}
+    # another grid: no neighbour (its state could not start this solve)
+    assert neighbour_items(scene, load_scene("microgravity-cell-dry", ["geometry.cells=16"])) \
+        == ()
+    assert neighbour_items(base, base) == ()
