@@ -409,7 +409,8 @@ def _remove_stale(out: Path, written, names) -> None:
 
 def plot_fig3(cases, path, title: str = "", *, depth_averaged: bool = True):
     """One panel per case: the re-solved relative variation (solid; dashed with "(at packing
-    limit)" in the legend when a state of the case jams), the first-order prediction (dotted),
+    limit)" in the legend when its re-solved state or the base state jams), the first-order
+    prediction (dotted),
     the radius of the largest response (grey dash-dot), and the jammed layer (the r range
     where ``packing`` is violated in any state of the case) shaded light grey. Saves to
     ``path`` when given; returns the figure's axes."""
@@ -428,16 +429,15 @@ def plot_fig3(cases, path, title: str = "", *, depth_averaged: bool = True):
             ax.axvspan(lo, hi, color=JAMMED_COLOUR, lw=0, zorder=0,
                        label="jammed layer (nu at packing)" if k == 0 else None)
         ax.axhline(0.0, color="k", lw=0.5)
-        jam = c.at_packing_limit
-        ls, tag = ("--", " (at packing limit)") if jam else ("-", "")
-        ax.plot(c.r_over_d, c.resolved_plus, color="C0", ls=ls,
-                label=f"re-solved, R_diss x {1 + c.delta:g}{tag}")
-        ax.plot(c.r_over_d, c.first_order_plus, color="C0", ls=":", lw=1.6,
-                label="first order")
-        ax.plot(c.r_over_d, c.resolved_minus, color="C3", ls=ls,
-                label=f"re-solved, R_diss x {1 - c.delta:g}{tag}")
-        ax.plot(c.r_over_d, c.first_order_minus, color="C3", ls=":", lw=1.6,
-                label="first order")
+        tag = " (at packing limit)" if c.at_packing_limit else ""
+        for key, colour, factor in (("plus", "C0", 1 + c.delta), ("minus", "C3", 1 - c.delta)):
+            # a variation is y(state)/y(base) - 1: jammed when either state is
+            jam = "base" in c.packing_states or key in c.packing_states
+            ax.plot(c.r_over_d, getattr(c, f"resolved_{key}"), color=colour,
+                    ls="--" if jam else "-", label=f"re-solved, R_diss x {factor:g}"
+                    + (" (at packing limit)" if jam else ""))
+            ax.plot(c.r_over_d, getattr(c, f"first_order_{key}"), color=colour, ls=":",
+                    lw=1.6, label="first order")
         ax.axvline(c.r_max_response, color="0.5", lw=0.8, ls="-.",
                    label=f"largest response, r/d = {c.r_max_response:.4g}")
         ax.set_title(f"mean solid fraction {c.nu_mean:g}{tag}: max |variation| "

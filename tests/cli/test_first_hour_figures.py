@@ -190,26 +190,28 @@ def test_plot_fig3_draws_a_jammed_case_dashed(tmp_path):
     y = 0.1 + 0 * r
     S = -np.linspace(0.1, 1.0, r.size)
 
-    def case(nu, block):
+    def case(nu, base, plus, minus):
         return Fig3Case(nu_mean=nu, delta=0.2, r_over_d=r, y=y, resolved_plus=0.21 * S,
                         resolved_minus=-0.19 * S, first_order_plus=0.2 * S,
                         first_order_minus=-0.2 * S, sensitivity=S, converged=True,
-                        validity=block, resolved_validity={"plus": block, "minus": block})
+                        validity=base, resolved_validity={"plus": plus, "minus": minus})
 
-    cases = [case(0.05, _block(r, np.full(r.size, 0.05))),
-             case(0.40, _block(r, np.where(r > 112.0, 0.636, 0.3)))]
-    assert [c.at_packing_limit for c in cases] == [False, True]
+    loose, jam = _block(r, np.full(r.size, 0.05)), _block(r, np.where(r > 112.0, 0.636, 0.3))
+    cases = [case(0.05, loose, loose, loose), case(0.40, jam, jam, jam),
+             case(0.30, loose, jam, loose)]  # only the re-solve at 1.2 R_diss jams
+    assert [c.at_packing_limit for c in cases] == [False, True, True]
+    assert [c.base_at_packing_limit for c in cases] == [False, True, False]
     axes = plot_fig3(cases, tmp_path / "f3.png", "t", depth_averaged=False)
-    assert len(axes) == 2
+    assert len(axes) == 3
+    dashed = {0.05: (False, False), 0.40: (True, True), 0.30: (True, False)}  # (plus, minus)
     for ax, c in zip(axes, cases):
         resolved = [line for line in ax.get_lines() if line.get_label().startswith("re-solved")]
         first = [line for line in ax.get_lines() if line.get_label() == "first order"]
         assert len(resolved) == 2 and len(first) == 2
         assert all(line.get_linestyle() == ":" for line in first)
-        want = "--" if c.at_packing_limit else "-"
-        assert all(line.get_linestyle() == want for line in resolved)
-        assert all(("(at packing limit)" in line.get_label()) is c.at_packing_limit
-                   for line in resolved)
+        for line, jammed in zip(resolved, dashed[c.nu_mean]):
+            assert line.get_linestyle() == ("--" if jammed else "-")
+            assert ("(at packing limit)" in line.get_label()) is jammed
         bands = [p for p in ax.patches if p.get_label().startswith("jammed layer")]
         assert len(bands) == int(c.at_packing_limit)
         legend = [t.get_text() for t in ax.get_legend().get_texts()]
