@@ -318,10 +318,10 @@ def run_solve(args) -> int:
     scene = _load(args.scene, args.overrides)
     out = Path(args.out)
     _check_out(out)
+    start = _start_state(args, scene)
     if args.check:
         sys.stdout.write(scene_to_toml(scene))
         return 0
-    start = _start_state(args, scene)
     solve_scene = _load_solver()
     try:
         result = solve_scene(scene, progress=True,
