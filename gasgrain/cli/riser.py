@@ -271,10 +271,11 @@ def _fit_segments(fit, lo, hi, top):
     extrapolation stopping before the first point where the fit reaches P <= 0."""
     pieces = []
     inner = np.linspace(lo, hi, 100)
-    pieces.append(("data", inner, np.asarray(fit.predict(inner))))
-    for side in (np.linspace(lo, 1e-4, 100), np.linspace(hi, top, 200)):
-        if side[0] == side[-1]:
-            continue
+    y_in = np.asarray(fit.predict(inner), dtype=float)
+    pieces.append(("data", inner, np.where(y_in > 0, y_in, np.nan)))
+    sides = ([np.linspace(lo, 1e-4, 100)] if lo > 1e-4 else []) + (
+        [np.linspace(hi, top, 200)] if top > hi else [])
+    for side in sides:
         y = np.asarray(fit.predict(side))
         keep = np.cumprod(y > 0).astype(bool)  # up to the first P <= 0, outward from the data
         if keep.sum() >= 2:

@@ -213,6 +213,30 @@ def test_bare_riser_prints_help_and_exits_0():
         assert sub in stdout
 
 
+def test_fig14_fit_is_extrapolated_only_to_positive_pressure():
+    """The fitted curve of fig14: solid over the data's eps range, dashed beyond it, and no
+    point at or past the first root of the fit (P <= 0), here y = (1 + 10 eps)(1 - 5 eps)
+    with its root at eps = 0.2."""
+    from gasgrain.cli.riser import _fit_segments
+
+    class Fit:
+        @staticmethod
+        def predict(eps):
+            eps = np.asarray(eps, dtype=float)
+            return (1 + 10 * eps) * (1 - 5 * eps)
+
+    pieces = _fit_segments(Fit(), 0.03, 0.09, 0.3)
+    kinds = [k for k, _, _ in pieces]
+    assert kinds == ["data", "extrapolation", "extrapolation"]
+    (_, x_data, _), (_, x_low, y_low), (_, x_high, y_high) = pieces
+    assert x_data[0] == 0.03 and x_data[-1] == 0.09
+    assert x_low.max() <= 0.03 and x_high.min() >= 0.09
+    assert np.all(y_low > 0) and np.all(y_high > 0)
+    assert x_high.max() < 0.2 and x_high.max() > 0.2 - 0.3 / 199  # up to the last grid point
+    # data that reach the top of the plot leave nothing to extrapolate above
+    assert [k for k, _, _ in _fit_segments(Fit(), 0.03, 0.3, 0.3)] == ["data", "extrapolation"]
+
+
 def test_temperature_json_names_each_quantity_once(tmp_path):
     samples, vt, vz = _velocities(tmp_path / "v.csv")
     out = tmp_path / "o"
