@@ -321,3 +321,26 @@ def test_neighbour_items_take_the_parameters_back_to_the_base():
     assert neighbour_items(scene, load_scene("microgravity-cell-dry", ["geometry.cells=16"])) \
         == ()
     assert neighbour_items(base, base) == ()
+
+
+def test_python_solve_scene_starts_from_a_result(dilute_state):
+    """``solve_scene(scene, initial=...)`` from a converged neighbour (a result, or the
+    state.npz the CLI wrote): the same root in fewer steps; a state of another grid raises
+    ValueError naming the key."""
+    import gasgrain
+    from gasgrain.scenes import load_scene
+    from gasgrain.scenes.couette import solve_scene
+    from gasgrain.scenes.couette.warmstart import load_state
+
+    gasgrain.enable_float64()
+    near = load_scene("microgravity-cell-dilute", [*SMALL, "flow.stokes=40"])
+    cold = solve_scene(near)
+    for initial in (solve_scene(load_scene("microgravity-cell-dilute", list(SMALL))),
+                    load_state(dilute_state)):
+        warm = solve_scene(near, initial=initial)
+        assert warm.converged and warm.summary["initial_guess"]["guess"] == "given"
+        assert warm.summary["newton_iterations"] < cold.summary["newton_iterations"]
+        assert warm.profile["nu"] == pytest.approx(cold.profile["nu"], rel=1e-6)
+    other = load_scene("microgravity-cell-dilute", ["geometry.cells=16"])
+    with pytest.raises(ValueError, match="geometry.cells"):
+        solve_scene(other, initial=load_state(dilute_state))

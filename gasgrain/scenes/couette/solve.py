@@ -531,6 +531,10 @@ def solve_scene(scene, progress: bool = False, log_validity: bool = False,
     from ...executables import stats
 
     model, params = model_from_scene(scene), params_from_scene(scene)
+    if initial is not None:
+        from .warmstart import initial_state
+
+        start = initial_state(model, initial)  # a mismatch raises before any compile
     before = stats()
     t0 = time.perf_counter()
     _precompile(model, params)
@@ -540,10 +544,7 @@ def solve_scene(scene, progress: bool = False, log_validity: bool = False,
     if initial is None:
         sol, path, guess_info = solve_robust(model, params, with_info=True)
     else:
-        from .warmstart import initial_state
-
-        sol, path, guess_info = solve_robust(model, params, *initial_state(model, initial),
-                                             with_info=True)
+        sol, path, guess_info = solve_robust(model, params, *start, with_info=True)
         if not _ok(sol):
             sol, path, guess_info = solve_robust(model, params, with_info=True)
             guess_info = dict(guess_info, start_failed=True)
