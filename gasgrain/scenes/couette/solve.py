@@ -9,7 +9,7 @@ r"""Solving the Couette cell, 1D or 2D: the user-level entry points.
 - :func:`observables`, :func:`profile` -- the profile columns (2D: fields and depth averages).
 - :func:`solve_scene` -- scene in, :class:`CouetteResult` out (profile columns, summary with
   balances, the validity block and its warnings, and timing, or failure diagnostics); used
-  by ``gasgrain solve``.
+  by ``gasgrain solve``; ``initial=`` starts it from a converged state (``--start-from``).
 - :func:`continuation` -- warm-started sweep of one scene key with a progress bar.
 
 Linear algebra. 1D: the exact bordered block-tridiagonal Newton of :mod:`gasgrain.solver`.
