@@ -258,7 +258,7 @@ def test_real_solver_end_to_end(tmp_path, capsys):
                     "--out", str(out))
     names = sorted(p.name for p in out.iterdir())
     if rc == 0:
-        assert names == ["profile.csv", "profile.png", "summary.json"]
+        assert names == ["profile.csv", "profile.png", "state.npz", "summary.json"]
         _, data = _read_profile(out / "profile.csv")
         assert data.shape[0] == 16 and np.all(np.isfinite(data))
         summary = json.loads((out / "summary.json").read_text())
