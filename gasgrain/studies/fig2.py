@@ -377,12 +377,17 @@ def _notes(block) -> list[str]:
             if n in GEOMETRY_CRITERIA]
 
 
+#: Criteria whose ``worst`` is a minimum (the smaller, the farther outside the theory).
+_LOWER_IS_WORSE = frozenset({"local_stokes", "cell_stokes"})
+
+
 def collapse_validity(labelled, prefix: str, packing_note: str = "") -> dict:
     """The validity of several solved cases in a few lines. ``labelled``: ``(label, block)``
     per case (``block`` a validity block, or None for a case that was not assessed).
     Returns ``notes`` (each distinct geometry note once), ``warnings`` (one line per
     violated criterion, prefixed ``prefix: ``, saying in how many of the assessed cases it
-    is violated and quoting the case where it covers the largest share of the cell) and
+    is violated and quoting the case where it covers the largest share of the cell, ties
+    going to the most extreme value of the criterion's quantity) and
     ``counts`` (criterion -> number of cases). The packing line always names
     ``--allow-packing`` and ends with ``packing_note`` when given."""
     done = [(label, b) for label, b in labelled if b]
@@ -390,8 +395,12 @@ def collapse_validity(labelled, prefix: str, packing_note: str = "") -> dict:
     by: dict[str, list] = {}
     for label, b in done:
         for name, line in _violations(b):
-            frac = float(b["criteria"].get(name, {}).get("fraction") or 0.0)
-            by.setdefault(name, []).append((label, line, frac))
+            e = b["criteria"].get(name, {})
+            worst = e.get("worst")
+            worst = 0.0 if worst is None else float(worst)
+            severity = -worst if name in _LOWER_IS_WORSE else worst
+            by.setdefault(name, []).append((label, line, (float(e.get("fraction") or 0.0),
+                                                          severity)))
     warnings = []
     for name, hits in by.items():
         label, line, _ = max(hits, key=lambda h: h[2])

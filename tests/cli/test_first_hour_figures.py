@@ -136,6 +136,30 @@ def _block(r, nu):
     return V.assess(f, s).block
 
 
+def test_collapse_validity_one_line_per_criterion():
+    """Three cases: dense flow (nu > 0.49) in all three over the same cells, packing
+    (nu >= 0.6336) in one, nothing else but the geometry note. One line per criterion; the
+    shared one says "in 3 of 3 cases" and quotes the case with the largest nu at equal
+    fraction; the packing line names --allow-packing; the note once."""
+    r = np.linspace(R_IN + 0.25, R_OUT - 0.25, 18)
+    outer = r > 112.0
+    blocks = [("A", _block(r, np.where(outer, 0.55, 0.3))),
+              ("B", _block(r, np.where(outer, 0.636, 0.3))),
+              ("C", _block(r, np.where(outer, 0.60, 0.3))),
+              ("D", None)]  # not assessed (e.g. not converged): left out
+    out = study.collapse_validity(blocks, "figX", packing_note="flagged")
+    assert len(out["notes"]) == 1 and "1/15" in out["notes"][0]
+    dense = [w for w in out["warnings"] if "dense flow" in w]
+    packing = [w for w in out["warnings"] if "packing" in w and "dense flow" not in w]
+    assert len(dense) == 1 and "in 3 of 3 cases (A, B, C)" in dense[0]
+    assert "largest at B" in dense[0] and "0.636" in dense[0]
+    assert len(packing) == 1 and packing[0].startswith("figX: B: ")
+    assert "--allow-packing" in packing[0] and packing[0].endswith("; flagged")
+    assert out["counts"]["dense_flow"] == 3 and out["counts"]["packing"] == 1
+    assert len(out["warnings"]) == len(out["counts"])
+    assert not any("1/15" in w for w in out["warnings"])
+
+
 def _synthetic_fig2():
     r = np.linspace(R_IN + 0.25, R_OUT - 0.25, 18)  # dr = 0.5: faces at 105.0 ... 114.0
     prof = dict(r_over_d=r, sqrtT_over_dU=0.1 - 0.005 * (r - R_IN), nu=0 * r + 0.4,
