@@ -166,6 +166,57 @@ def test_tour_fit_writes_the_fitted_parameters(tour):
             assert entry["stderr"] > 0
 
 
+def _synth_of(codes, csv: str):
+    """The tour's ``synth`` command whose ``--out`` folder holds ``csv``, or None."""
+    for argv, _ in codes:
+        if argv[0] == "synth" and "--out" in argv:
+            if Path(csv).parent == Path(argv[argv.index("--out") + 1]):
+                return argv
+    return None
+
+
+def test_tour_fit_recovers_the_synthetic_truth(tour):
+    """A tour ``fit`` of data that a tour ``synth`` made from the same scene recovers each
+    fitted parameter's value in that scene (the truth of the simulated data) within 4
+    standard errors: 2 % Gaussian noise, one seed, so a miss this large means the fit or the
+    synthetic data are wrong, not unlucky (probability < 1e-4)."""
+    from gasgrain.scenes import scene_to_dict
+    from gasgrain.scenes.couette.parameters import row
+
+    folder, codes = tour
+    checked = 0
+    for argv, _ in codes:
+        if argv[0] != "fit":
+            continue
+        scene, csv = [a for a in argv[1:] if not a.startswith("-")][:2]
+        synth = _synth_of(codes, csv)
+        if synth is None or _scene_of(synth) != scene:
+            continue
+        truth_scene = scene_to_dict(load_scene(scene))
+        out = Path(argv[argv.index("--out") + 1])
+        record = json.loads((folder / out / "fit.json").read_text())
+        for name in [argv[i + 1] for i, a in enumerate(argv) if a == "--param"]:
+            param = row(name)
+            if param.from_scene is not None or param.size != 1:
+                continue
+            table, key = param.scene_key.split(".")
+            truth = float(truth_scene[table][key])
+            entry = record["params"][name]
+            assert abs(entry["value"] - truth) < 4 * entry["stderr"], (name, entry, truth)
+            checked += 1
+    assert checked, "the tour has no fit of its own synthetic data"
+
+
+def test_tour_sweeps_converge_everywhere(tour):
+    """Each ``sensitivity --sweep`` of the tour converges at every sweep point."""
+    folder, codes = tour
+    sweeps = [argv for argv, _ in codes if argv[0] == "sensitivity" and "--sweep" in argv]
+    for argv in sweeps:
+        out = Path(argv[argv.index("--out") + 1])
+        summary = json.loads((folder / out / "summary.json").read_text())
+        assert summary["converged"] and all(summary["converged"]), summary["converged"]
+
+
 def test_tour_python_block_runs(tour, monkeypatch):
     """The README's Python block runs (after the commands, in their folder) with the small
     grids added to every ``load_scene`` call."""
