@@ -386,7 +386,8 @@ def run_fig3(args) -> int:
                                                "first_order_minus": "1"},
                   comments=comments)
         st.write_json("summary.json", summary)
-        plot_fig3(cases, st.path("fig3.png"), title, depth_averaged=bool(depth))
+        plot_fig3(cases, st.path("fig3.png"), title, depth_averaged=bool(depth),
+                  planar=scene.geometry.kind == "planar")
     _remove_stale(out, st.names, _FIG3_FILES)
     log.flush()
     for c in cases:
@@ -407,13 +408,15 @@ def _remove_stale(out: Path, written, names) -> None:
             (out / name).unlink()
 
 
-def plot_fig3(cases, path, title: str = "", *, depth_averaged: bool = True):
+def plot_fig3(cases, path, title: str = "", *, depth_averaged: bool = True,
+              planar: bool = False):
     """One panel per case: the re-solved relative variation (solid; dashed with "(at packing
     limit)" in the legend when its re-solved state or the base state jams), the first-order
     prediction (dotted),
     the radius of the largest response (grey dash-dot), and the jammed layer (the r range
     where ``packing`` is violated in any state of the case) shaded light grey. Saves to
-    ``path`` when given; returns the figure's axes."""
+    ``path`` when given; returns the figure's axes. ``planar``: the x axis is the position
+    across the planar cell, not a radius."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -443,7 +446,8 @@ def plot_fig3(cases, path, title: str = "", *, depth_averaged: bool = True):
         ax.set_title(f"mean solid fraction {c.nu_mean:g}{tag}: max |variation| "
                      f"{c.max_abs_variation:.2g} at r/d {c.r_max_response:.4g};\n"
                      f"max |re-solved - first order| {c.max_abs_difference:.2g}", fontsize=8)
-        ax.set_xlabel("radius r / d  (d: grain diameter)")
+        ax.set_xlabel("position x / d across the gap  (d: grain diameter)" if planar
+                      else "radius r / d  (d: grain diameter)")
         ax.set_ylabel(f"relative variation of {quantity}")
         ax.legend(fontsize=7)
     if title:
