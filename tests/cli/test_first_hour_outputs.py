@@ -237,6 +237,82 @@ def test_fig14_fit_is_extrapolated_only_to_positive_pressure():
     assert [k for k, _, _ in _fit_segments(Fit(), 0.03, 0.3, 0.3)] == ["data", "extrapolation"]
 
 
+@pytest.fixture
+def saved_figures(monkeypatch):
+    """Every matplotlib figure a command saves, by file name, kept open for inspection."""
+    from matplotlib.figure import Figure
+
+    figures = {}
+    real = Figure.savefig
+
+    def record(self, fname, *args, **kwargs):
+        figures[os.path.basename(str(fname))] = self
+        return real(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", record)
+    return figures
+
+
+def _overlap(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def test_riser_plots_label_axes_and_keep_legends_off_the_data(tmp_path, saved_figures):
+    pts = _points(tmp_path / "p.csv", diameter=0.3)
+    assert run_main(["riser", "eos", "--out", tmp_path / "eos"])[0] == 0
+    assert run_main(["riser", "rdf", pts, "--width", "5", "--height", "20", "--temperature",
+                     "1", "--out", tmp_path / "rdf"])[0] == 0
+    assert {"fig13_temperature.png", "fig14_eos.png", "rdf.png"} <= set(saved_figures)
+    for name in ("fig13_temperature.png", "fig14_eos.png", "rdf.png"):
+        fig = saved_figures[name]
+        for ax in fig.axes:
+            assert ax.has_data(), name  # no empty panel
+            assert ax.get_ylabel().strip(), name
+        assert fig.axes[-1].get_xlabel().strip(), name
+    # fig13: the legend lies outside the axes, so it covers no data point
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig = saved_figures["fig13_temperature.png"]
+    canvas = FigureCanvasAgg(fig)  # a closed figure: give it a canvas to lay it out again
+    canvas.draw()
+    (ax,) = fig.axes
+    renderer = canvas.get_renderer()
+    legend = ax.get_legend().get_window_extent(renderer)
+    assert not _overlap(legend, ax.get_window_extent(renderer))
+    # fig14: the extrapolated fit is a separate, differently drawn and labelled line
+    (ax,) = saved_figures["fig14_eos.png"].axes
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert lines["fit (data range)"].get_linestyle() == "-"
+    assert lines["fit, extrapolated"].get_linestyle() == "-."
+    fit_color = lines["fit (data range)"].get_color()
+    pieces = [ln for ln in ax.get_lines() if ln.get_color() == fit_color]
+    assert len(pieces) == 3  # the data range and an extrapolation on either side
+    for ln in pieces:
+        y = np.asarray(ln.get_ydata(), dtype=float)
+        assert np.all(y[np.isfinite(y)] > 0)  # never drawn at P <= 0
+    # rdf: axis labels carry the length unit of the points (none given: said so)
+    assert "length unit" in saved_figures["rdf.png"].axes[-1].get_xlabel()
+
+
+def test_shear_plot_draws_the_promised_st_star_markers(tmp_path, saved_figures):
+    out = tmp_path / "o"
+    rc, _, err = run_main(["shear", "--nu", "0.1", "0.3", "--stokes", "1", "10", "100", "1000",
+                           "inf", "--out", out])
+    assert rc == 0, err
+    doc = json.loads((out / "shear.json").read_text())
+    inside = [p for p in doc["per_nu"] if p["stokes_star"] and 1 <= p["stokes_star"] <= 1000]
+    assert len(inside) == 2  # St* ~ 30 for both (docs/physics.md §5.1)
+    (ax,) = saved_figures["shear.png"].axes
+    stars = [ln for ln in ax.get_lines() if ln.get_marker() == "*"]
+    assert len(stars) == len(inside)
+    for ln, p in zip(stars, inside):
+        assert ln.get_xdata()[0] == pytest.approx(p["stokes_star"])
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any("St*" in t for t in labels) and any("dry limit" in t for t in labels)
+    for label in (ax.get_xlabel(), ax.get_ylabel()):
+        assert "(-)" in label and "_dgamma2" not in label  # physical, not a column name
+
+
 def test_temperature_json_names_each_quantity_once(tmp_path):
     samples, vt, vz = _velocities(tmp_path / "v.csv")
     out = tmp_path / "o"
