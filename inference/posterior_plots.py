@@ -140,13 +140,21 @@ def trace_plot(result, path=None, title: str = "", diagnostics: dict | None = No
                      f"{fmt(q.get('ess_bulk'), '.0f')}, tail {fmt(q.get('ess_tail'), '.0f')}",
                      fontsize=8, loc="left")
         hx.set_title("marginal per chain", fontsize=8)
-        if k == 0 and (c > 1 or dj.size):
-            ax.legend(fontsize=7, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=min(c + 1, 6),
-                      frameon=False, borderaxespad=0.2)
     axes[-1, 0].set_xlabel("draw (after warm-up)")
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    top = 1.0 - (0.3 if title else 0.0) / fig.get_figheight()
+    if c > 1 or len(handles) > c:  # chains and divergences: one legend above the panels
+        for k in range(1, p):  # every row's divergences share one entry
+            for h, lab in zip(*axes[k, 0].get_legend_handles_labels()):
+                if lab not in labels:
+                    handles.append(h)
+                    labels.append(lab)
+        fig.legend(handles, labels, loc="upper center", ncol=min(len(handles), 6),
+                   fontsize=7, frameon=False, bbox_to_anchor=(0.5, top))
+        top -= 0.12 / fig.get_figheight()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, top))
     if path is not None:
         fig.savefig(path, dpi=110)
         plt.close(fig)
