@@ -346,13 +346,9 @@ def _plot_eos(st, data, fit, g0, rho_s):
 
 # ---- rdf ------------------------------------------------------------------------------------
 
-#: Bounds of ``riser rdf``'s sizes, each relative to the window, so that every count and
-#: ratio stays a normal float64 for any finite window: the window's aspect ratio, the
-#: smallest r_max as a share of the shorter side, the number of bins, and the share of each
-#: side the points must span (less means the window and the points are in different units).
-MAX_ASPECT = 1e6
-MIN_R_MAX_SHARE = 1e-6
-MAX_BINS = 100_000
+#: Share of each side of the window the points must span: less means the window and the
+#: points are in different length units. The size bounds relative to the window
+#: (aspect ratio, r_max, bins) are those of :mod:`gasgrain.riser.rdf`.
 MIN_SPAN_SHARE = 0.1
 
 #: Largest granular temperature accepted, m^2/s^2 (velocity fluctuations below light speed).
@@ -361,6 +357,8 @@ MAX_THETA = 299_792_458.0 ** 2
 
 def _check_rdf_sizes(args):
     """Every size check of ``riser rdf`` before the file is read; returns r_max."""
+    from gasgrain.riser.rdf import MAX_ASPECT, MAX_BINS, MIN_R_MAX_SHARE
+
     for name, val in (("--width", args.width), ("--height", args.height)):
         check_range(name, val, 0.0, float("inf"), lo_open=True, hi_open=True)
     short, long_ = sorted((args.width, args.height))

@@ -37,6 +37,13 @@ import numpy as np
 MIN_PARTICLES = 300  # P2: the inner region must contain no fewer than 300 particles
 METHODS = ("translation", "inner", "naive")
 
+#: Size bounds relative to the window, so that every separation, ring area and weight stays a
+#: normal float64 for any finite window (1e-300 ... 1e300 alike): the largest aspect ratio,
+#: the smallest r_max as a share of the shorter side, and the largest number of bins.
+MAX_ASPECT = 1e6
+MIN_R_MAX_SHARE = 1e-6
+MAX_BINS = 100_000
+
 
 @dataclass(frozen=True)
 class RDFResult:
@@ -154,14 +161,19 @@ def radial_distribution(
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     x, y = validate_points(x, y, width, height, min_particles=min_particles)
-    short = min(width, height)
+    short, long_ = sorted((float(width), float(height)))
+    if long_ / short > MAX_ASPECT:
+        raise ValueError(f"window {width:g} x {height:g}: aspect ratio {long_ / short:.3g} "
+                         f"exceeds {MAX_ASPECT:g}")
     r_max = 0.25 * short if r_max is None else float(r_max)
     limit = 0.5 * short if method == "inner" else short
-    if not (np.isfinite(r_max) and 0 < r_max < limit):
-        raise ValueError(f"r_max={r_max} must lie in (0, {limit}) for method {method!r}")
+    if not (np.isfinite(r_max) and MIN_R_MAX_SHARE * short <= r_max < limit):
+        raise ValueError(f"r_max={r_max:g} must lie in [{MIN_R_MAX_SHARE * short:g}, {limit:g}) "
+                         f"for method {method!r}")
     dr = r_max / 100 if dr is None else float(dr)
-    if not (np.isfinite(dr) and 0 < dr <= r_max):
-        raise ValueError(f"dr={dr} must lie in (0, r_max={r_max}]")
+    if not (np.isfinite(dr) and r_max / MAX_BINS <= dr <= r_max):
+        raise ValueError(f"dr={dr:g} must lie in [r_max/{MAX_BINS}, r_max] = "
+                         f"[{r_max / MAX_BINS:g}, {r_max:g}]")
     nbins = max(int(np.floor(r_max / dr + 1e-9)), 1)
     # g is scale free: count in units of the longer side L, so that squared separations and
     # the window area stay finite for any finite window (1e-300 ... 1e300 alike)
