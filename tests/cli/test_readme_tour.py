@@ -27,7 +27,8 @@ from pathlib import Path
 
 import pytest
 
-from gasgrain.cli.main import main
+from gasgrain.cli._common import UserError
+from gasgrain.cli.main import build_parser, main
 from gasgrain.scenes import builtin_scenes, load_scene
 
 
@@ -66,16 +67,25 @@ def tour_commands(text: str) -> list[list[str]]:
     return [argv[1:] for argv in lines]
 
 
+def _parsed(argv: list[str]):
+    """``argv`` parsed by the command line's own parser (``None`` for ``--version``/``--help``,
+    which exit while parsing, and for a command the parser rejects)."""
+    try:
+        return build_parser().parse_args(argv)
+    except (SystemExit, UserError):  # a bad command: main() reports it, and the test fails
+        return None
+
+
 def _scene_of(argv: list[str]) -> str | None:
-    """The scene a command solves: ``SCENE`` after the subcommand, or ``figure``'s ``--scene``
-    (its default, the 2D ``microgravity-cell``)."""
-    if argv[:1] == ["figure"]:
-        if "--scene" in argv:
-            return argv[argv.index("--scene") + 1]
-        return "microgravity-cell"
-    positional = [a for a in argv[1:] if not a.startswith("-")]
-    return positional[0] if positional and argv[0] in (
-        "solve", "synth", "fit", "sensitivity", "sample") else None
+    """The scene a command solves, as the command line reads it, when the command takes
+    ``--set`` (``figure fig3``'s default scene follows its ``--dimensions``); else None."""
+    args = _parsed(argv)
+    if args is None or not hasattr(args, "overrides"):
+        return None
+    scene = getattr(args, "scene", None)
+    if scene is None and getattr(args, "dimensions", None) == 1:
+        return "microgravity-cell-1d"
+    return scene or "microgravity-cell"
 
 
 def small_grid(argv: list[str]) -> list[str]:
@@ -155,10 +165,9 @@ def test_tour_fit_writes_the_fitted_parameters(tour):
     fits = [argv for argv, _ in codes if argv[0] == "fit"]
     assert fits
     for argv in fits:
-        out = Path(argv[argv.index("--out") + 1]) if "--out" in argv else Path(
-            "gasgrain-out/fit")
-        record = json.loads((folder / out / "fit.json").read_text())
-        names = [argv[i + 1] for i, a in enumerate(argv) if a == "--param"]
+        args = _parsed(argv)
+        record = json.loads((folder / args.out / "fit.json").read_text())
+        names = args.params
         assert names
         for name in names:
             entry = record["params"][name]
@@ -169,9 +178,8 @@ def test_tour_fit_writes_the_fitted_parameters(tour):
 def _synth_of(codes, csv: str):
     """The tour's ``synth`` command whose ``--out`` folder holds ``csv``, or None."""
     for argv, _ in codes:
-        if argv[0] == "synth" and "--out" in argv:
-            if Path(csv).parent == Path(argv[argv.index("--out") + 1]):
-                return argv
+        if argv[0] == "synth" and Path(csv).parent == Path(_parsed(argv).out):
+            return argv
     return None
 
 
@@ -188,14 +196,13 @@ def test_tour_fit_recovers_the_synthetic_truth(tour):
     for argv, _ in codes:
         if argv[0] != "fit":
             continue
-        scene, csv = [a for a in argv[1:] if not a.startswith("-")][:2]
-        synth = _synth_of(codes, csv)
-        if synth is None or _scene_of(synth) != scene:
+        args = _parsed(argv)
+        synth = _synth_of(codes, args.measured)
+        if synth is None or _parsed(synth).scene != args.scene:
             continue
-        truth_scene = scene_to_dict(load_scene(scene))
-        out = Path(argv[argv.index("--out") + 1])
-        record = json.loads((folder / out / "fit.json").read_text())
-        for name in [argv[i + 1] for i, a in enumerate(argv) if a == "--param"]:
+        truth_scene = scene_to_dict(load_scene(args.scene, _parsed(synth).overrides))
+        record = json.loads((folder / args.out / "fit.json").read_text())
+        for name in args.params:
             param = row(name)
             if param.from_scene is not None or param.size != 1:
                 continue
@@ -210,10 +217,11 @@ def test_tour_fit_recovers_the_synthetic_truth(tour):
 def test_tour_sweeps_converge_everywhere(tour):
     """Each ``sensitivity --sweep`` of the tour converges at every sweep point."""
     folder, codes = tour
-    sweeps = [argv for argv, _ in codes if argv[0] == "sensitivity" and "--sweep" in argv]
-    for argv in sweeps:
-        out = Path(argv[argv.index("--out") + 1])
-        summary = json.loads((folder / out / "summary.json").read_text())
+    sweeps = [_parsed(argv) for argv, _ in codes if argv[0] == "sensitivity"]
+    for args in sweeps:
+        if args.sweep is None:
+            continue
+        summary = json.loads((folder / args.out / "summary.json").read_text())
         assert summary["converged"] and all(summary["converged"]), summary["converged"]
 
 
