@@ -138,5 +138,5 @@ def test_near_equal_wall_speeds_are_not_called_a_jam(dilute):
         return
     rep = res.failure
     assert "jams" not in _text(rep)
-    assert rep["suggestions"][0].startswith("the walls' mean speed is 999 dU")
+    assert any(n.startswith("the walls' mean speed is 999 dU") for n in rep["notes"])
     json.dumps(rep, allow_nan=False)

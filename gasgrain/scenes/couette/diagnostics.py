@@ -114,11 +114,11 @@ def failure_report(model, params, sol, fn, state, continuation=None) -> dict:
     if model.grid.kind == "annulus" and mean > 10.0:
         # nearly co-rotating walls: a rigid rotation of mean speed >> dU loads the grains
         # centripetally (u²/r) far beyond what shear heating (T ~ dU²) can hold
-        suggestions.insert(0, f"the walls' mean speed is {mean:.3g} dU (inner_speed "
-                              f"{float(params.inner_speed):g}, outer_speed "
-                              f"{float(params.outer_speed):g}): the centripetal load of the "
-                              "rigid rotation, not the shear, sets this state; lower the mean "
-                              "speed or widen the speed difference")
+        # a finding, not a change the command line could try for the user: a note
+        notes.append(f"the walls' mean speed is {mean:.3g} dU (inner_speed "
+                     f"{float(params.inner_speed):g}, outer_speed "
+                     f"{float(params.outer_speed):g}): the centripetal load of the rigid "
+                     "rotation, not the shear, sets this state")
     rep.update(residual_history=diag.residual_history,
                dominant_location_r_over_d=float(model.grid.centres[i]))
     if model.nz:
