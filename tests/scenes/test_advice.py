@@ -18,7 +18,7 @@ import pytest
 
 import gasgrain.cli.solve as solve_cli
 from gasgrain.cli.main import main
-from gasgrain.scenes.diagnosis import ADVICE_KINDS
+from gasgrain.scenes.diagnosis import ADVICE_KINDS, AdviceCase, Trial, search_advice
 
 SMALL = ("geometry.cells=32",)
 #: Suggestions of the issue's hard cases that did not help when applied as written.
@@ -245,7 +245,6 @@ def test_step_budget_advice_raises_max_steps(capsys, tmp_path, tmp_path_factory)
 
 
 # ---------------------------------------------------------------- the search, without solves
-from gasgrain.scenes.diagnosis import AdviceCase, Trial, search_advice  # noqa: E402
 
 
 def _case(**kw):
