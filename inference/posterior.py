@@ -630,11 +630,16 @@ class _ProgressBar:
             from tqdm import tqdm
 
             tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
+            try:  # a terminal that reports no width (a bare pty) gets a fixed one
+                width = os.get_terminal_size(sys.stderr.fileno()).columns if tty else 0
+            except (OSError, ValueError, AttributeError):
+                width = 0
             self._bar = tqdm(
                 total=self._total, desc=name, unit="step",
                 postfix=self._text(), file=sys.stderr if tty else _Lines(sys.stderr),
                 mininterval=self.TTY_INTERVAL_S if tty else self.LOG_INTERVAL_S,
-                dynamic_ncols=tty, ncols=None if tty else 100, ascii=not tty, leave=True,
+                dynamic_ncols=width > 0, ncols=None if width > 0 else 100,
+                nrows=None if width > 0 else 24, ascii=not tty, leave=True,
                 bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} "
                            "[{elapsed}<{remaining}{postfix}]")
         else:
