@@ -541,10 +541,13 @@ def plot_fig2(result: Fig2Result, path=None, *, ax=None, title: str = ""):
         label = c.label + (" (at packing limit)" if c.at_packing_limit else "")
         ax.plot(c.profile["r_over_d"], c.profile["sqrtT_over_dU"], label=label, color=colour,
                 ls="--" if c.at_packing_limit else "-")
-    for x, name, dx, ha in ((r_o, "outer bumps", 3, "left"), (r_i, "inner bumps", -3, "right")):
+    # the outer bump plane named at the top (the cold outer layer keeps the curves low there),
+    # the inner one at the bottom (the curves are highest at the hot inner wall)
+    for x, name, dx, ha, y, dy, va in ((r_o, "outer bumps", 3, "left", 1.0, -4, "top"),
+                                       (r_i, "inner bumps", -3, "right", 0.0, 4, "bottom")):
         ax.axvline(x, color="0.5", lw=0.8, ls=":")
-        ax.annotate(f"{name}\n{x:g}d", (x, 1.0), xycoords=("data", "axes fraction"),
-                    xytext=(dx, -4), textcoords="offset points", ha=ha, va="top",
+        ax.annotate(f"{name}\n{x:g}d", (x, y), xycoords=("data", "axes fraction"),
+                    xytext=(dx, dy), textcoords="offset points", ha=ha, va=va,
                     fontsize=7, color="0.35")
     ax.set_xlim(r_o, r_i)  # P1: outer bumps left, inner bumps right
     ax.set_ylim(bottom=0.0)
