@@ -37,7 +37,7 @@ fraction reaches the packing limit (the ``packing`` criterion) stays in the resu
 ``at_packing_limit = True``, is drawn dashed in the plot with "(at packing limit)" in its
 legend entry, and the r range of its jammed layer is shaded light grey.
 :func:`validity_report` collapses the per-case warnings into one line per violated criterion
-("in 2 of 6 converged cases ...") and the geometry notes (the gap/radius ratio of P1's annulus,
+("in 2 of 6 cases ...") and the geometry notes (the gap/radius ratio of P1's annulus,
 the same for every case) into one note each.
 """
 

@@ -285,8 +285,8 @@ def test_fig3_records_validity_per_case(fig3_allowed):
 
 def test_fig3_refuses_a_jammed_state_and_its_advice_works(fig3_allowed, tmp_path):
     """Without --allow-packing a jammed base state exits 3, failure.json only (an earlier
-    run's files removed), one line naming --allow-packing; the suggestion to keep the cases that do not jam
-    (--nu 0.05) then runs (exit 0)."""
+    run's files removed), one line naming --allow-packing; the suggestion to keep the cases
+    that do not jam (--nu 0.05) then runs (exit 0)."""
     assert fig3_allowed.rc == 0, fig3_allowed.stderr
     out = tmp_path / "out"
     out.mkdir()
