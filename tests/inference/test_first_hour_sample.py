@@ -181,6 +181,19 @@ def test_sample_refuses_a_start_at_the_packing_limit(tmp_path, capsys):
     fail = json.loads((out / "failure.json").read_text())
     assert fail["validity"]["criteria"]["packing"]["violated"] is True
     assert "--allow-packing" in err[-1] and err[-1].startswith("gasgrain: outside the theory:")
+    # --allow-packing samples anyway, the violation recorded and printed; the folder then
+    # describes this run (the earlier failure.json removed)
+    rc = main(["sample", SCENE, str(csv), *_sets(sets), "--param", "rdiss_scale", "--chains",
+               "2", "--draws", "10", "--warmup", "0", "--predictive-draws", "2",
+               "--allow-packing", "--out", str(out)])
+    err = capsys.readouterr().err.splitlines()
+    assert rc == 0
+    names = {p.name for p in out.iterdir()}
+    assert "failure.json" not in names and {"posterior.json", "trace.png"} <= names
+    doc = json.loads((out / "posterior.json").read_text())
+    assert doc["validity"]["at_packing_limit"] is True and doc["validity"]["allow_packing"]
+    packing = [ln for ln in err if ln.startswith("gasgrain: warning: packing:")]
+    assert len(packing) == 1 and "--allow-packing" in packing[0]
 
 
 BAD_INPUTS = {
