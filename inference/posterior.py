@@ -1107,7 +1107,11 @@ def inference_data(result: PosteriorResult, data: MeasuredProfile | None = None,
                 sampler=result.algorithm, warmup=int(result.warmup), seed=int(result.seed),
                 units="parameters dimensionless; sqrtT_over_dU = sqrt(T)/dU; r_over_d = r/d")
     meta.update(attrs or {})
-    idata = az.from_dict(posterior=post, sample_stats=stats, dims=dims, attrs=meta, **kw)
+    import warnings
+
+    with warnings.catch_warnings():  # e.g. "more chains than draws": the shapes are right
+        warnings.simplefilter("ignore")
+        idata = az.from_dict(posterior=post, sample_stats=stats, dims=dims, attrs=meta, **kw)
     idata.posterior.attrs.update(meta)
     if "posterior_predictive" in kw:
         pp = idata.posterior_predictive
