@@ -254,3 +254,14 @@ def test_bad_inputs_exit_2_with_one_line_and_compile_nothing(csv, tmp_path):
         assert "compiling" not in r["stderr"], name
         assert r["compiled"] == 0, (name, r)
     assert not (tmp_path / "never").exists()
+
+
+def test_without_a_netcdf_backend_nothing_is_written_and_the_note_says_why(tmp_path,
+                                                                        monkeypatch):
+    from inference import posterior
+
+    monkeypatch.setattr(posterior, "_netcdf_engine", lambda: None)
+    assert posterior.arviz_available() is False
+    out = posterior.write_netcdf(None, tmp_path / "posterior.nc")
+    assert out["written"] is False and "gasgrain[arviz]" in out["note"]
+    assert not (tmp_path / "posterior.nc").exists()
