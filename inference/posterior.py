@@ -57,6 +57,15 @@ sweeps of :mod:`inference.sharding`), including across processes started with
 not vectorised, so no solve is spent on a chain whose trajectory has already ended and the
 counts are exact. Random numbers are ``fold_in(fold_in(key(seed), chain), step)``, so a chain's
 draws do not depend on how chains are laid out over devices or processes.
+
+Around the draws. The host loops over transitions (each one jitted program over all chains),
+so ``progress=True`` updates a ``tqdm`` bar on stderr once per transition (phase, chains,
+divergent transitions, time left). :meth:`PosteriorResult.checks` holds the convergence checks
+(split r-hat <= :data:`RHAT_MAX`, bulk and tail ESS >= :data:`ESS_MIN_PER_CHAIN` per chain, no
+divergence) with one warning line of advice per failed check; :func:`start_validity` and
+:func:`draws_validity` apply the validity criteria of :mod:`gasgrain.scenes.validity` to the
+least-squares state and to the draws :func:`predictive` solved; :func:`inference_data` and
+:func:`write_netcdf` give the draws as an ArviZ ``InferenceData`` (optional ``arviz`` extra).
 """
 
 from __future__ import annotations
