@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .numbers import read_float
+
 _HEADER = re.compile(r"^\s*([^\[\]]*?)\s*(?:\[([^\]]*)\])?\s*$")
 
 
@@ -111,11 +113,9 @@ def read_columns(
         for c in wanted:
             text = row[idx[c]].strip()
             try:
-                val = float(text)
-            except ValueError:
-                raise ValueError(f"{path}: line {lineno}, column {c}: not a number: {text!r}") from None
-            if not np.isfinite(val):
-                raise ValueError(f"{path}: line {lineno}, column {c}: value {text!r} is not finite")
+                val = read_float(text, allow_inf=False)
+            except ValueError as exc:
+                raise ValueError(f"{path}: line {lineno}, column {c}: {exc}") from None
             data[c].append(val)
     n = len(rows) - 1
     if n < min_rows:

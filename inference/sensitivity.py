@@ -169,11 +169,17 @@ def parse_sweep(text: str):
     parts = rng.split(":")
     if not eq or not key.strip() or len(parts) not in (3, 4):
         raise ValueError(f"--sweep {text!r} must look like KEY=START:STOP:N[:log]")
+    from gasgrain.numbers import read_float
+
     try:
-        start, stop = float(parts[0]), float(parts[1])
+        start, stop = (read_float(p, allow_inf=False) for p in parts[:2])
+    except ValueError as exc:
+        raise ValueError(f"--sweep {text!r}: START and STOP must be finite numbers ({exc})") \
+            from None
+    try:
         n = int(parts[2])
     except ValueError:
-        raise ValueError(f"--sweep {text!r}: START and STOP must be numbers and N an integer")
+        raise ValueError(f"--sweep {text!r}: N must be an integer") from None
     log = len(parts) == 4
     if log and parts[3] != "log":
         raise ValueError(f"--sweep {text!r}: the optional 4th field must be 'log'")

@@ -37,7 +37,6 @@ import io
 import json
 import math
 import os
-import re
 import shutil
 import sys
 import tempfile
@@ -402,41 +401,16 @@ class FloatTextError(UserError, argparse.ArgumentTypeError):
     as an argparse ``type=`` error argparse prefixes the option (``argument --stokes: ...``)."""
 
 
-#: The only spellings of infinity :func:`parse_float` accepts (compared case-insensitively).
-INF_WORDS = frozenset({"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"})
-
-_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
-
-
 def parse_float(text, *, allow_inf: bool = True, name: str | None = None) -> float:
-    """The one strict reader of a float given on the command line (an option, a ``NAME=VALUE``
-    item); usable as an argparse ``type=``.
+    """The strict reader :func:`gasgrain.numbers.read_float` for the command line (an option,
+    a ``NAME=VALUE`` item); usable as an argparse ``type=``. Raises :class:`FloatTextError`
+    (exit 2, one line naming the text)."""
+    from ..numbers import read_float
 
-    Accepts a decimal number (``0.5``, ``-3``, ``1e-4``, ``.5``) and, with ``allow_inf``, the
-    literal ``inf`` / ``+inf`` / ``-inf`` (or ``infinity``, any case). Rejects, with one line
-    naming the text (and ``name`` where given): empty text, ``nan``, hexadecimal or other
-    non-decimal forms, digit separators, and a finite-looking number that overflows a float64
-    (``1e400``), which is never read as infinity. Raises :class:`FloatTextError`.
-    """
-    where = f"{name}: " if name else ""
-    raw = text if isinstance(text, str) else str(text)
-    word = raw.strip()
-    if word.lower() in INF_WORDS:
-        if not allow_inf:
-            raise FloatTextError(f"{where}{raw!r}: must be a finite number")
-        return -math.inf if word.startswith("-") else math.inf
-    if not word:
-        raise FloatTextError(f"{where}empty text where a number is expected")
-    if word.lower().lstrip("+-") == "nan":
-        raise FloatTextError(f"{where}{raw!r} is not a number (nan is not accepted)")
-    if not _DECIMAL.fullmatch(word):
-        raise FloatTextError(f"{where}not a number: {raw!r} (a decimal number such as 0.5 "
-                             "or 1e-3" + (", or inf" if allow_inf else "") + ")")
-    value = float(word)
-    if not math.isfinite(value):
-        raise FloatTextError(f"{where}{raw!r} overflows a float64 (largest 1.8e308); only "
-                             "the literal inf means infinity")
-    return value
+    try:
+        return read_float(text, allow_inf=allow_inf, name=name)
+    except ValueError as exc:
+        raise FloatTextError(str(exc)) from None
 
 
 def parse_finite_float(text, *, name: str | None = None) -> float:

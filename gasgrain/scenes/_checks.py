@@ -17,6 +17,8 @@ import math
 import os
 from typing import Any, ClassVar
 
+from ..numbers import INF_WORDS as _INF_WORDS
+
 
 __all__ = ["SceneError", "Rule", "Table", "real", "integer", "flag", "choice", "reals", "suggest",
            "OverflowedFloat", "parse_float_text", "check_speeds", "check_problem_size",
@@ -48,7 +50,6 @@ class OverflowedFloat(float):
         return self
 
 
-_INF_WORDS = ("inf", "+inf", "-inf", "infinity", "+infinity", "-infinity")
 
 
 def parse_float_text(text: str) -> float:
