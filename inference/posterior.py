@@ -1020,8 +1020,7 @@ def draws_validity(scene, model, params, result: PosteriorResult, band: dict) ->
 
     from .forward import state_validity
 
-    geometry = tuple(getattr(_v, "GEOMETRY_CRITERIA", ("gap_over_radius",)))
-    criteria = [c for c in _v.CRITERIA if c not in geometry]
+    criteria = [c for c in _v.CRITERIA if c not in _v.GEOMETRY_CRITERIA]
     names = tuple(result.names)
     counts = dict.fromkeys(criteria, 0)
     n_any, notes = 0, []
@@ -1036,10 +1035,6 @@ def draws_validity(scene, model, params, result: PosteriorResult, band: dict) ->
         for line in v.block.get("geometry_notes", []):
             if line not in notes:
                 notes.append(line)
-        if not hasattr(_v, "GEOMETRY_CRITERIA"):
-            for c in geometry:
-                if crit.get(c, {}).get("violated") and c not in notes:
-                    notes.append(c)
     n = len(band["theta"])
     share = {c: (counts[c] / n if n else None) for c in criteria}
     return dict(

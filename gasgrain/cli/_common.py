@@ -392,6 +392,14 @@ class OutputStage:
         return False
 
 
+def remove_stale(out: Path, outputs, written) -> None:
+    """Remove the files ``outputs`` of an earlier run in ``out`` that this run did not
+    ``written``, so the folder describes one run."""
+    for name in outputs:
+        if name not in written and (out / name).is_file():
+            (out / name).unlink()
+
+
 def default_out(subcommand: str) -> str:
     return os.path.join(".", "gasgrain-out", subcommand)
 

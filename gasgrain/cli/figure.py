@@ -59,7 +59,7 @@ from pathlib import Path
 import numpy as np
 
 from ._common import NotConvergedError, OutputStage, OutsideTheoryError, UserError, \
-    default_out, parse_finite_float, parse_float
+    default_out, parse_finite_float, parse_float, remove_stale
 from ._run import WarningLog
 
 
@@ -348,7 +348,7 @@ def run_fig3(args) -> int:
         failure, message = _fig3_packing_failure(scene, cases, summary)
         with OutputStage(out) as st:
             st.write_json("failure.json", failure)
-        _remove_stale(out, st.names, _FIG3_FILES)
+        remove_stale(out, _FIG3_FILES, st.names)
         raise OutsideTheoryError(message + f"; wrote {out / 'failure.json'}",
                                  files={"failure.json": out / "failure.json"})
     for line in report["warnings"]:
@@ -388,7 +388,7 @@ def run_fig3(args) -> int:
         st.write_json("summary.json", summary)
         plot_fig3(cases, st.path("fig3.png"), title, depth_averaged=bool(depth),
                   planar=scene.geometry.kind == "planar")
-    _remove_stale(out, st.names, _FIG3_FILES)
+    remove_stale(out, _FIG3_FILES, st.names)
     log.flush()
     for c in cases:
         flag = " (at packing limit)" if c.at_packing_limit else ""
@@ -399,13 +399,6 @@ def run_fig3(args) -> int:
         raise NotConvergedError(f"fig3: a solve did not converge; wrote {out}")
     print(f"wrote {', '.join(st.names)} to {out}")
     return 0
-
-
-def _remove_stale(out: Path, written, names) -> None:
-    """Remove the outputs ``names`` of an earlier run that this run did not write."""
-    for name in names:
-        if name not in written and (out / name).is_file():
-            (out / name).unlink()
 
 
 def plot_fig3(cases, path, title: str = "", *, depth_averaged: bool = True,

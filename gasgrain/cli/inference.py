@@ -37,13 +37,13 @@ files and exits 3. docs/inverse-problems.md describes the outputs.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from ._common import (NotConvergedError, OutputStage, OutsideTheoryError, UserError,
-                      default_out, parse_float)
+from ._common import NotConvergedError, OutputStage, UserError, default_out, parse_float, \
+    remove_stale
+from ._validity import criterion_lines, geometry_notes, log_block, packs, refuse, validity_doc
 
 
 __all__ = ["add_parser", "run_sensitivity", "run_fit", "run_synth", "load_cell",
@@ -210,102 +210,6 @@ def _finite_summary(v):
     return v if (not isinstance(v, float) or math.isfinite(v)) else None
 
 
-# --------------------------------------------------------------------------- validity
-#: the validity criterion that describes the geometry, not a solution: reported as a note
-GEOMETRY_CRITERIA = ("gap_over_radius",)
-
-
-def _criterion_lines(block) -> dict:
-    """``{criterion: warning line}`` of the violated solution criteria of a validity block
-    (the geometry criteria left out: :func:`_geometry_notes`)."""
-    out = {}
-    for name, line in zip(block.get("violated") or [], block.get("warnings") or []):
-        if name not in GEOMETRY_CRITERIA:
-            out[name] = line
-    return out
-
-
-def _geometry_notes(block) -> list[str]:
-    """The geometry notes of a validity block: its ``geometry_notes`` when it has them,
-    else the warning line of each violated geometry criterion."""
-    if block.get("geometry_notes") is not None:
-        notes = []
-        for n in block["geometry_notes"]:
-            notes.append(n if isinstance(n, str) else
-                         str(n.get("message") or n.get("note") or n) if isinstance(n, dict)
-                         else str(n))
-        return notes
-    return [line for name, line in zip(block.get("violated") or [], block.get("warnings") or [])
-            if name in GEOMETRY_CRITERIA]
-
-
-def _packs(block) -> bool:
-    return bool(block and block["criteria"]["packing"]["violated"])
-
-
-def _packing_message(scene, block, what: str, doc: dict) -> tuple[dict, str]:
-    """``failure.json`` and the one-line message of a state at the packing limit, as
-    ``gasgrain solve`` writes them (:func:`gasgrain.cli.solve._packing_failure`), for the
-    state ``what`` (e.g. "the fitted state"); ``doc`` goes into the failure's summary."""
-    summary = {"command": doc.get("command"), **doc}
-    try:
-        from .solve import _packing_failure
-
-        failure, message = _packing_failure(scene, summary, block)
-    except (ImportError, TypeError, KeyError):  # the same contents, built here
-        e = block["criteria"]["packing"]
-        diagnosis = (f"nu reaches {e['worst']:.3f}, at or beyond the packing limit "
-                     f"{e['bound']:g} of g0 = {block.get('g0')}, in {100 * e['fraction']:.3g} "
-                     "% of the cell: the layer is jammed and kinetic theory has no "
-                     "collisional steady state there; the converged numbers are not a "
-                     "prediction")
-        suggestions = ["raise flow.stokes or lower flow.nu_mean",
-                       "--allow-packing writes the results anyway, with the violation "
-                       "reported"]
-        failure = dict(result="packing_limit", diagnosis=diagnosis, validity=block,
-                       suggestions=suggestions,
-                       summary={**summary, "converged": False, "numerically_converged": True})
-        message = f"{scene.name}: Newton converged, but {diagnosis}; try: {suggestions[0]}"
-    message = message.replace("Newton converged, but", f"{what}: Newton converged, but", 1)
-    if "--allow-packing" not in message:
-        message += "; or --allow-packing writes the results anyway, with the violation recorded"
-    return failure, message
-
-
-def _refuse(scene, block, what, doc, out: Path, outputs) -> None:
-    """Write ``failure.json`` of a packed state into ``out`` (removing this command's other
-    outputs there) and raise :class:`OutsideTheoryError` (exit 3)."""
-    failure, message = _packing_message(scene, block, what, doc)
-    with OutputStage(out) as st:
-        st.write_json("failure.json", failure)
-    _remove_stale(out, outputs, st.names)
-    raise OutsideTheoryError(message + f"; wrote {out / 'failure.json'}",
-                             files={"failure.json": out / "failure.json"})
-
-
-def _remove_stale(out: Path, outputs, written) -> None:
-    """Remove this command's output files in ``out`` that this run did not write, so the
-    folder describes one run."""
-    for name in outputs:
-        if name not in written and (out / name).is_file():
-            (out / name).unlink()
-
-
-def _log_block(log, block, allow_packing: bool) -> None:
-    """One warning per violated solution criterion (packing too, when allowed), one note per
-    geometry note."""
-    for m in _geometry_notes(block):
-        log.note(m)
-    for name, line in _criterion_lines(block).items():
-        if name != "packing" or allow_packing:
-            log.warn(line)
-
-
-def _validity_doc(block) -> dict:
-    """``validity`` (the block) and ``geometry_notes`` for a JSON file."""
-    return dict(validity=block, geometry_notes=_geometry_notes(block) if block else [])
-
-
 # --------------------------------------------------------------------------- sensitivity
 SENSITIVITY_OUTPUTS = ("sensitivity.csv", "sensitivity.png", "summary.json")
 
@@ -377,14 +281,14 @@ def run_sensitivity(args) -> int:
             continue
         pj = jax.tree.map(lambda a, j=j: np.asarray(a)[j], sm.params)
         blocks.append(state_validity(scene, model, pj, sm.Y[j], sm.z[j]).block)
-    packed = np.array([_packs(b) for b in blocks], dtype=bool)
+    packed = np.array([packs(b) for b in blocks], dtype=bool)
     label = key or "point"
     shown = (lambda j: f"{key} = {sm.sweep_values[j]:.6g}") if key else (lambda j: "the point")
 
     wlog = WarningLog()
     notes = []
     for b in blocks:
-        for m in _geometry_notes(b or {}):
+        for m in geometry_notes(b or {}):
             if m not in notes:
                 notes.append(m)
     for m in notes:
@@ -392,7 +296,7 @@ def run_sensitivity(args) -> int:
     flagged: dict[str, list[int]] = {}
     first_line: dict[str, str] = {}
     for j, b in enumerate(blocks):
-        for name, line in _criterion_lines(b or {}).items():
+        for name, line in criterion_lines(b or {}).items():
             flagged.setdefault(name, []).append(j)
             first_line.setdefault(name, line)
     for name, idx in flagged.items():
@@ -646,15 +550,15 @@ def run_fit(args) -> int:
     ev0 = forward.evaluate(model, p0, backend=_fit_backend(data))
     block0 = state_validity(scene, model, p0, ev0.Y, ev0.z).block if bool(ev0.ok) else None
     initial = dict(values=dict(zip(names, map(float, v0))), converged=bool(ev0.ok),
-                   at_packing_limit=_packs(block0), validity=block0)
+                   at_packing_limit=packs(block0), validity=block0)
     base = dict(command="fit", scene=scene.name, measured=str(args.measured),
                 simulated_data=data.simulated, names=list(names),
                 init={n: init.get(n) for n in names}, dimensions=model.dimensions,
                 cells=model.grid.n, cells_z=model.nz or None)
-    if _packs(block0) and not allow:
-        _log_block(wlog, block0, False)
+    if packs(block0) and not allow:
+        log_block(wlog, block0, False)
         wlog.flush()
-        _refuse(scene, block0, "the initial state (set another start with --init NAME=VALUE)",
+        refuse(scene, block0, "the initial state (set another start with --init NAME=VALUE)",
                 dict(base, initial_state=initial), out, FIT_OUTPUTS)
     res = fit_profile(model, params, data, names, init=init, method=args.method,
                       max_iter=args.max_iter, scale_covariance=args.scale_covariance,
@@ -666,25 +570,25 @@ def run_fit(args) -> int:
     point = data.z_over_d is not None
     doc.update(base, quantity=("sqrt(T)/dU at (r, z)" if point else
                                "depth-averaged sqrt(T)/dU" if model.nz else "sqrt(T)/dU"),
-               **_validity_doc(block),
+               **validity_doc(block),
                initial_state={k: v for k, v in initial.items() if k != "validity"})
     if block is not None:
-        _log_block(wlog, block, allow)
+        log_block(wlog, block, allow)
     elif block0 is not None:
-        _log_block(wlog, block0, allow)
-    if _packs(block0) and not _packs(block):
+        log_block(wlog, block0, allow)
+    if packs(block0) and not packs(block):
         wlog.warn("the initial state is at the packing limit: the fit started on a jammed "
                   "layer (--init NAME=VALUE sets another start)")
-    if _packs(block) and not allow:
+    if packs(block) and not allow:
         wlog.flush()
-        _refuse(scene, block, "the fitted state", doc, out, FIT_OUTPUTS)
+        refuse(scene, block, "the fitted state", doc, out, FIT_OUTPUTS)
     if prof is not None and res.converged:
         pl = profile_likelihood(model, params, data, names, prof, res)
         doc["profile_likelihood"] = dict(
             name=prof, values=pl["values"].tolist(),
             delta_chi2=[_finite_summary(float(v)) for v in pl["delta_chi2"]],
             interval_68=pl["interval"])
-    doc["at_packing_limit"] = _packs(block) or _packs(block0)
+    doc["at_packing_limit"] = packs(block) or packs(block0)
     from inference.measured import profile_columns, profile_comments
 
     from ._common import write_csv
@@ -699,20 +603,20 @@ def run_fit(args) -> int:
                     if c.startswith("quantity:")]
         comments.insert(0, f"{scene.name}: fit of {', '.join(res.names)} to {args.measured}; "
                            "normalised_residual = (model - data)/sigma")
-        if _packs(block):
+        if packs(block):
             comments.append("the fitted state is at the packing limit (not a prediction)")
         write_csv(st, "fit.csv", cols, units={c: units[c] for c, _ in cols}, comments=comments)
         _plot_fit(data, res, st.path("fit.png"), scene.name,
-                  depth_averaged=bool(model.nz) and not point, packed=_packs(block),
+                  depth_averaged=bool(model.nz) and not point, packed=packs(block),
                   xlabel=_xlabel(scene))
-    _remove_stale(out, FIT_OUTPUTS, st.names)
+    remove_stale(out, FIT_OUTPUTS, st.names)
     wlog.flush()
     text = ", ".join(f"{n} = {v:.6g} ± {s:.2g}" for n, v, s in
                      zip(res.names, res.values, res.stderr))
     if not res.converged:
         raise NotConvergedError(f"{scene.name}: fit did not converge ({res.message}); "
                                 f"wrote {out}")
-    packed = " (fitted state at the packing limit)" if _packs(block) else ""
+    packed = " (fitted state at the packing limit)" if packs(block) else ""
     print(f"{scene.name}: {text}; chi2/dof {res.chi2_per_dof:.3g}, {res.iterations} "
           f"iterations, {res.n_forward_solves} forward solves{packed}; wrote "
           f"{', '.join(st.names)} to {out}")
@@ -803,13 +707,13 @@ def run_synth(args) -> int:
                 true_parameters=truth, dimensions=model.dimensions, cells=model.grid.n,
                 cells_z=model.nz or None,
                 quantity="depth-averaged sqrt(T)/dU" if model.nz else "sqrt(T)/dU",
-                **_validity_doc(block))
+                **validity_doc(block))
     wlog = WarningLog()
     allow = bool(getattr(args, "allow_packing", False))
-    _log_block(wlog, block, allow)
-    if _packs(block) and not allow:
+    log_block(wlog, block, allow)
+    if packs(block) and not allow:
         wlog.flush()
-        _refuse(scene, block, "the state to sample", meta, out, SYNTH_OUTPUTS)
+        refuse(scene, block, "the state to sample", meta, out, SYNTH_OUTPUTS)
     data = synthesize(model, params, args.noise, args.seed, noise_abs=args.noise_abs,
                       label=label, truth={k: truth[k] for k in shown}, evaluation=ev)
     neg = int(np.sum(data.sqrtT_over_dU < 0))
@@ -818,19 +722,19 @@ def run_synth(args) -> int:
                         f"of {len(data)} points, which gasgrain fit rejects; give a smaller "
                         "--noise or --noise-abs")
     comments = profile_comments(data, model.dimensions)
-    if _packs(block):
+    if packs(block):
         comments.append("the sampled state is at the packing limit (not a prediction)")
     meta["rows"] = len(data)
-    meta["at_packing_limit"] = _packs(block)
+    meta["at_packing_limit"] = packs(block)
     with OutputStage(out) as st:
         cols = profile_columns(data)
         write_csv(st, "measured.csv", cols,
                   units={"r_over_d": "d", "sqrtT_over_dU": "dU", "sigma": "dU"},
                   comments=comments)
         st.write_json("measured.json", meta)
-    _remove_stale(out, SYNTH_OUTPUTS, st.names)
+    remove_stale(out, SYNTH_OUTPUTS, st.names)
     wlog.flush()
-    packed = "; the state is at the packing limit" if _packs(block) else ""
+    packed = "; the state is at the packing limit" if packs(block) else ""
     print(f"{scene.name}: wrote SIMULATED profile ({len(data)} rows, noise {args.noise:g}, "
           f"seed {args.seed}{packed}) to {out / 'measured.csv'} and {out / 'measured.json'}")
     return 0

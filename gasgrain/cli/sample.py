@@ -194,8 +194,9 @@ def run_sample(args) -> int:
 
     from ._common import write_csv
     from ._run import WarningLog, provenance
-    from .inference import _geometry_notes, _log_block, _packs, _refuse, _remove_stale, \
-        cell_model
+    from ._common import remove_stale
+    from ._validity import geometry_notes, log_block, packs, refuse
+    from .inference import cell_model
 
     model, params = cell_model(scene)
     nd = len(jax.devices())
@@ -207,14 +208,14 @@ def run_sample(args) -> int:
                                 f"of the least-squares fit that starts the chains "
                                 f"({fit.message}); nothing written")
     block0 = posterior.start_validity(scene, model, params, fit, names).block
-    if _packs(block0) and not allow:
-        _log_block(wlog, block0, False)
+    if packs(block0) and not allow:
+        log_block(wlog, block0, False)
         wlog.flush()
-        _refuse(scene, block0, "the least-squares state that starts the chains",
+        refuse(scene, block0, "the least-squares state that starts the chains",
                 dict(command="sample", scene=scene.name, params=list(names),
                      fit_values=np.asarray(fit.values, float).tolist(),
                      fit_converged=bool(fit.converged)), out, SAMPLE_OUTPUTS)
-    _log_block(wlog, block0, allow)
+    log_block(wlog, block0, allow)
     if not fit.converged:  # e.g. a ridge: the chains still start at its last point
         wlog.warn(f"the least-squares fit that starts the chains stopped before converging "
                   f"({fit.message}); the Laplace approximation is taken at its last point")
@@ -235,7 +236,7 @@ def run_sample(args) -> int:
     import blackjax
 
     depth = "depth-averaged " if model.nz else ""
-    notes = list(dict.fromkeys(_geometry_notes(block0) + dv["geometry_notes"]))
+    notes = list(dict.fromkeys(geometry_notes(block0) + dv["geometry_notes"]))
     doc.update(scene=scene.name, measured=str(args.measured), simulated_data=data.simulated,
                quantity=f"{depth}sqrt(T)/dU",
                fit_converged=bool(fit.converged), fit_message=fit.message,
@@ -244,7 +245,7 @@ def run_sample(args) -> int:
                dimensions=int(model.dimensions), devices=nd,
                processes=jax.process_count(),
                predictive=dict(draws_solved=band["n_draws"], failed_solves=band["failed"]),
-               validity=dict(start=block0, at_packing_limit=_packs(block0),
+               validity=dict(start=block0, at_packing_limit=packs(block0),
                              allow_packing=allow, draws=dv),
                geometry_notes=notes)
     for line in doc["diagnostics"]["warnings"]:
@@ -288,7 +289,7 @@ def run_sample(args) -> int:
         trace_plot(res, st.path("trace.png"), title=title)
         predictive_plot(data, band, st.path("predictive.png"), title=title,
                         depth_averaged=bool(model.nz))
-    _remove_stale(out, SAMPLE_OUTPUTS, st.names)
+    remove_stale(out, SAMPLE_OUTPUTS, st.names)
     fmt = lambda v, f: "n/a" if v is None else format(v, f)
     text = ", ".join(f"{n} = {v['mean']:.5g} ± {v['sd']:.2g} (r-hat {fmt(v['rhat'], '.3f')}, "
                      f"ESS {fmt(v['ess_bulk'], '.0f')})" for n, v in doc["params"].items())

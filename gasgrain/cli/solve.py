@@ -55,7 +55,9 @@ import numpy as np
 
 from ..scenes.spec import SceneError, builtin_scenes, load_scene, scene_keys, scene_to_dict, \
     scene_to_toml
-from ._common import NotConvergedError, OutputStage, OutsideTheoryError, UserError, default_out
+from ._common import NotConvergedError, OutputStage, OutsideTheoryError, UserError, \
+    default_out, remove_stale
+from ._validity import packing_failure, packs
 
 
 __all__ = ["add_parser", "run_scenes", "run_solve", "OUTPUT_FILES"]
@@ -233,12 +235,6 @@ def _all_finite(result) -> bool:
     return all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays)
 
 
-def _remove_stale(out: Path, written) -> None:
-    for name in OUTPUT_FILES:
-        if name not in written and (out / name).is_file():
-            (out / name).unlink()
-
-
 def _as_float(x) -> float | None:
     """``x`` as a finite Python float, or None (numbers may arrive as numpy/JAX scalars)."""
     try:
@@ -284,32 +280,6 @@ def _print_warnings(summary) -> None:
     log.flush()
 
 
-def _packing_failure(scene, summary, validity, advice=()) -> tuple[dict, str]:
-    """``failure.json`` contents and the one-line message of a jammed solution."""
-    e = validity["criteria"]["packing"]
-    w = e.get("where") or {}
-    where = ""
-    if "r_over_d" in w:
-        where = f" at r/d {w['r_over_d'][0]:.4g}-{w['r_over_d'][1]:.4g}"
-    if "z_over_d" in w:
-        where += f", z/d {w['z_over_d'][0]:.4g}-{w['z_over_d'][1]:.4g}"
-    diagnosis = (f"nu reaches {e['worst']:.3f}, at or beyond the packing limit "
-                 f"{e['bound']:g} of g0 = {validity.get('g0')}, in "
-                 f"{100 * e['fraction']:.3g} % of the cell{where}: the layer is jammed and "
-                 "kinetic theory has no collisional steady state there; the converged numbers "
-                 "are not a prediction")
-    # each suggestion tried first (gasgrain.scenes.couette.advice); --allow-packing always
-    suggestions = [a.text for a in advice] or [
-        "--allow-packing: writes the solution anyway, with the violation recorded"]
-    failure = dict(result="packing_limit", diagnosis=diagnosis, validity=validity,
-                   suggestions=suggestions, advice=[a.to_dict() for a in advice],
-                   summary={**summary, "converged": False, "numerically_converged": True})
-    tip = "" if suggestions[0].startswith("--allow-packing") else \
-        ", or --allow-packing to write the solution anyway"
-    message = f"{scene.name}: Newton converged, but {diagnosis}; try: {suggestions[0]}{tip}"
-    return failure, message
-
-
 def run_solve(args) -> int:
     """Validate, solve, write the outputs (exit 0), or failure.json only (exit 3)."""
     from .. import enable_float64
@@ -348,13 +318,12 @@ def run_solve(args) -> int:
     validity = summary.get("validity")
     if validity and "geometry_notes" not in summary:
         summary["geometry_notes"] = list(validity.get("geometry_notes") or [])
-    packing = bool(converged and validity and validity["criteria"]["packing"]["violated"])
-    if packing and not getattr(args, "allow_packing", False):
-        failure, message = _packing_failure(scene, summary, validity,
-                                            _advice(args, scene, result, out))
+    if converged and packs(validity) and not getattr(args, "allow_packing", False):
+        failure, message = packing_failure(scene, validity, summary,
+                                           advice=_advice(args, scene, result, out))
         with OutputStage(out) as st:
             st.write_json("failure.json", failure)
-        _remove_stale(out, st.names)
+        remove_stale(out, OUTPUT_FILES, st.names)
         _print_warnings(summary)
         raise OutsideTheoryError(message + f"; wrote {out / 'failure.json'}",
                                  files={"failure.json": out / "failure.json"})
@@ -369,7 +338,7 @@ def run_solve(args) -> int:
                                         "suggestions": failure["suggestions"]}
         with OutputStage(out) as st:
             st.write_json("failure.json", {**failure, "summary": summary})
-        _remove_stale(out, st.names)
+        remove_stale(out, OUTPUT_FILES, st.names)
         raise NotConvergedError(
             _failure_message(scene, summary, failure) + f"; wrote {out / 'failure.json'}",
             files={"failure.json": out / "failure.json"})
@@ -401,7 +370,7 @@ def run_solve(args) -> int:
             np.savez(st.path("fields.npz"), **fields)
             plots.plot_fields(fields, st.path("fields.png"), title=title,
                               validity=getattr(result, "validity", None), planar=planar)
-    _remove_stale(out, st.names)
+    remove_stale(out, OUTPUT_FILES, st.names)
 
     _print_warnings(summary)
     residual = _as_float(summary.get("residual_norm"))

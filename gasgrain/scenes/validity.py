@@ -117,6 +117,7 @@ __all__ = [
     "CELL_STOKES_MIN", "SMALL_SLIP_XI_MAX", "GAP_OVER_RADIUS_MAX", "GEOMETRY_CRITERIA",
     "CellFields", "WallSlip", "CellSettings", "Validity", "assess", "assess_scene",
     "settings_from_scene", "fields_from_solution", "geometry_notes", "log_validity",
+    "violations", "at_packing_limit",
     "LABELS", "shade_profile", "shade_field", "outline_handles", "draw_strips",
 ]
 
@@ -488,6 +489,18 @@ def log_validity(validity, logger=None, context: str = "") -> int:
     for line in block["warnings"]:
         log.warning("%s%s", prefix, line)
     return len(block["warnings"])
+
+
+def violations(validity) -> dict[str, str]:
+    """``{criterion: warning line}`` of the criteria a block (or :class:`Validity`) violates
+    (one line per violated criterion; geometry notes are not violations)."""
+    block = _block(validity) if validity else {}
+    return dict(zip(block.get("violated") or [], block.get("warnings") or []))
+
+
+def at_packing_limit(validity) -> bool:
+    """Whether the state of a block (or :class:`Validity`) reaches the packing limit."""
+    return bool(validity) and bool(_block(validity)["criteria"]["packing"]["violated"])
 
 
 # --------------------------------------------------------------------------- scene adapters

@@ -69,8 +69,6 @@ CSV_COLUMNS = ("stokes", "r_over_d", "sqrtT_over_dU", "nu", "us_over_dU", "ug_ov
 #: Units of the CSV columns (cell units, docs/physics.md §1: lengths in d, speeds in dU).
 CSV_UNITS = {"stokes": "1", "r_over_d": "d", "sqrtT_over_dU": "dU", "nu": "1",
              "us_over_dU": "dU", "ug_over_dU": "dU", "ug_minus_us_max_over_dU": "dU"}
-#: The criteria that are properties of the geometry (notes, the same for every case).
-GEOMETRY_CRITERIA = ("gap_over_radius",)
 #: Short names of the criteria, for the collapsed warning lines.
 CRITERION_LABELS = {
     "dense_flow": "dense flow (nu > 0.49)", "packing": "packing limit reached (jammed)",
@@ -355,26 +353,15 @@ def fig2_study(scene, stokes_values=DEFAULT_STOKES, progress: bool = True, *,
 
 # --------------------------------------------------------------------------- validity
 def _violations(block) -> list[tuple[str, str]]:
-    """``(criterion, warning line)`` of each criterion a validity block violates, the
-    geometry criteria (notes) left out."""
-    if not block:
-        return []
-    names = list(block.get("violated", []))
-    lines = list(block.get("warnings", []))
-    if len(lines) != len(names):  # one line per violated criterion is the block's contract
-        lines = [CRITERION_LABELS.get(n, n.replace("_", " ")) for n in names]
-    return [(n, w) for n, w in zip(names, lines) if n not in GEOMETRY_CRITERIA]
+    """``(criterion, warning line)`` of each criterion a validity block violates."""
+    from ..scenes.validity import violations
+
+    return list(violations(block).items())
 
 
 def _notes(block) -> list[str]:
-    """The geometry notes of a validity block: ``block["geometry_notes"]``, or, in a block
-    without that key, the warning lines of the geometry criteria."""
-    if not block:
-        return []
-    if "geometry_notes" in block:
-        return list(block["geometry_notes"])
-    return [w for n, w in zip(block.get("violated", []), block.get("warnings", []))
-            if n in GEOMETRY_CRITERIA]
+    """The geometry notes of a validity block."""
+    return list((block or {}).get("geometry_notes") or [])
 
 
 #: Criteria whose ``worst`` is a minimum (the smaller, the farther outside the theory).
