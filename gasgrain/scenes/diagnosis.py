@@ -50,8 +50,8 @@ The kinds (:data:`ADVICE_KINDS`) and the failures that produce them:
 Suggestions that did not survive a test of this kind are not made: "make the walls less
 dissipative" (the dense cell's nu stays 0.639 with bumps.e = 0.95 and bumps.mu = 0), "refine
 geometry.cells" (neither the turning point of the dilute cell nor the failing dry cell at
-e = 0.6 moves with 2x the cells) and a bare "continue from a converged neighbour" (now
-``start_from``, with the neighbour named).
+e = 0.6 moves with 2x the cells) and a bare "continue from a converged neighbour"
+(``start_from`` names the neighbour instead).
 
 Every number in the report is finite (the README's rule for files): the residual history
 keeps its finite entries and the position of the first non-finite one.
