@@ -11,7 +11,12 @@ below are loaded on first use (PEP 562), so the command line reads the table qui
 >>> import gasgrain; gasgrain.enable_float64()
 >>> from gasgrain.scenes.spec import load_scene
 >>> from gasgrain.scenes.couette import solve_scene
->>> result = solve_scene(load_scene("microgravity-cell-1d"))  # doctest: +SKIP
+>>> result = solve_scene(load_scene("microgravity-cell-dilute", ["geometry.cells=16"]))
+>>> bool(result.converged), result.validity.violated
+(True, [])
+>>> b = result.summary["balances"]   # torque and power balances close at the root
+>>> bool(b["torque_imbalance_rel"] < 1e-6)
+True
 """
 
 from __future__ import annotations
