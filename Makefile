@@ -19,8 +19,10 @@ install-test: $(BIN)/python
 run: install
 	$(BIN)/gasgrain figure fig2 --out gasgrain-out/fig2
 
+# the suite in one worker per core (pytest-xdist), each test file in one worker so that its
+# module fixtures (compiled models) are built once
 test: install-test
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 bench: install
 	$(BIN)/python benchmarks/run_all.py
