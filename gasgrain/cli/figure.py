@@ -223,8 +223,8 @@ def _fig3_arguments(q) -> None:
 def _fig3_scene(args):
     """The resolved scene of ``figure fig3`` and the checks that need no solve (exit 2)."""
     from ..scenes.couette.parameters import check_scene_value
-    from ..scenes.spec import SceneError, load_scene
-    from ._run import record_scene
+    from ..scenes.spec import SceneError
+    from .inference import load_cell_scene
 
     overrides = list(args.overrides)
     if args.scene is None:
@@ -233,13 +233,7 @@ def _fig3_scene(args):
         source = args.scene
         if args.dimensions is not None:
             overrides.insert(0, f"geometry.dimensions={args.dimensions}")  # later --set wins
-    try:
-        scene = load_scene(source, overrides)
-    except SceneError as exc:
-        raise UserError(str(exc)) from None
-    record_scene(scene)
-    if scene.numerics.precision != "float64":
-        raise UserError("numerics.precision=float32: the inverse problems run in float64")
+    scene = load_cell_scene(source, overrides)
     if scene.dry:
         raise UserError("flow.stokes=inf: Fig. 3 needs the gas (a finite flow.stokes)")
     if not scene.effects.gas_dissipation:
