@@ -39,6 +39,15 @@ def run_main(argv, cwd=None):
     return rc, out.getvalue(), err.getvalue()
 
 
+def read_table(path):
+    """A CSV the CLI wrote, its ``#`` comment lines skipped, as a numpy record array with
+    named columns."""
+    import numpy as np
+
+    body = [line for line in Path(path).read_text().splitlines() if not line.startswith("#")]
+    return np.genfromtxt(io.StringIO("\n".join(body)), delimiter=",", names=True)
+
+
 def run_subprocess(argv, cwd, timeout=300):
     """The console entry point in a fresh interpreter: ``(exit code, stdout, stderr)``."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")

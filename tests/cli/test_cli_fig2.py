@@ -6,8 +6,6 @@ layout are checked on synthetic inputs with answers worked out here; bad input e
 any solve and writes nothing.
 """
 
-import contextlib
-import io
 import json
 import math
 from types import SimpleNamespace
@@ -15,8 +13,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gasgrain.cli.main import main
 from gasgrain.studies import fig2 as study
+from _harden import read_table, run_main
 
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -27,17 +25,9 @@ TINY = ["--set", "geometry.cells=8", "--set", "geometry.cells_z=4"]
 
 
 def _run(*argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(list(argv))
-    assert "Traceback" not in out.getvalue() + err.getvalue()
-    return rc, out.getvalue(), err.getvalue()
-
-
-def _table(path):
-    """fig2.csv with its ``#`` comment lines skipped, columns by name."""
-    body = [line for line in path.read_text().splitlines() if not line.startswith("#")]
-    return np.genfromtxt(io.StringIO("\n".join(body)), delimiter=",", names=True)
+    rc, out, err = run_main(argv)
+    assert "Traceback" not in out + err
+    return rc, out, err
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +35,7 @@ def sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("fig2") / "out"
     rc, stdout, stderr = _run("figure", "fig2", *TINY, "--stokes", "100", "--stokes", "inf",
                               "--out", str(out))
-    table = _table(out / "fig2.csv") if rc == 0 else None
+    table = read_table(out / "fig2.csv") if rc == 0 else None
     return SimpleNamespace(rc=rc, out=out, stdout=stdout, stderr=stderr, table=table)
 
 
@@ -133,7 +123,7 @@ def test_fig2_reports_a_jammed_stokes_number(sweep, tmp_path):
     assert [c["converged"] for c in s["cases"]] == [True, False]
     assert any(line.split()[:2] == ["10", "NO"] for line in stdout.splitlines())
     assert "St = 10 did not converge" in stderr
-    t = _table(out / "fig2.csv")
+    t = read_table(out / "fig2.csv")
     assert set(t["stokes"].tolist()) == {100.0}
 
 

@@ -10,8 +10,6 @@ assess` on fields built here (cells at nu = 0.636 >= 0.99 x 0.64 are at the pack
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 import os
@@ -22,9 +20,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gasgrain.cli.main import main
 from gasgrain.scenes import validity as V
 from gasgrain.studies import fig2 as study
+from _harden import read_table, run_main
 
 
 SMALL_2D = ["--set", "geometry.cells=16", "--set", "geometry.cells_z=6"]
@@ -34,11 +32,9 @@ RAW_NAMES = ("r_over_d", "sqrtT_over_dU", "nu_mean")
 
 
 def _run(*argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(list(argv))
-    assert "Traceback" not in out.getvalue() + err.getvalue()
-    return rc, out.getvalue(), err.getvalue()
+    rc, out, err = run_main(argv)
+    assert "Traceback" not in out + err
+    return rc, out, err
 
 
 def _lines(text, prefix):
@@ -51,12 +47,6 @@ def _x_range(patch):
         return patch.get_x(), patch.get_x() + patch.get_width()
     x = np.asarray(patch.get_xy())[:, 0]
     return x.min(), x.max()
-
-
-def _csv(path):
-    """A CSV written by the CLI: ``#`` lines skipped, named columns."""
-    body = [line for line in path.read_text().splitlines() if not line.startswith("#")]
-    return np.genfromtxt(io.StringIO("\n".join(body)), delimiter=",", names=True)
 
 
 # --------------------------------------------------------------------------- fig2 sweep
@@ -123,7 +113,7 @@ def test_fig2_csv_says_depth_averaged_with_units(fig2_run):
     assert any(line.startswith("# units:") and "r_over_d [d]" in line for line in comments)
     header = next(line for line in lines if not line.startswith("#"))
     assert header.split(",")[:2] == ["stokes", "r_over_d"]
-    t = _csv(r.out / "fig2.csv")
+    t = read_table(r.out / "fig2.csv")
     assert sorted(set(t["stokes"].tolist())) == [50.0, math.inf]
     assert len(t) == 2 * 16
 
